@@ -1,0 +1,413 @@
+"""``RotaryPendulumExtensible-v0``: the Gymnasium environment."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from rip_env.backends.base import Backend, Measurement
+from rip_env.errors import InvalidActionError, InvalidOptionError, InvalidParameterError
+from rip_env.extension import ExtensionProfile, constant, parse_extension
+from rip_env.params import PlantParams, SensorParams, sigma
+from rip_env.sensors import wrap_angle
+
+OBS_MODES = ("state", "sensors")
+TASKS = ("balance", "hanging")
+RESET_OPTIONS = ("state", "extension", "params", "randomize", "sensors")
+
+
+def _sensor_params(spec: str | SensorParams) -> SensorParams:
+    if isinstance(spec, SensorParams):
+        return spec
+    if spec == "realistic":
+        return SensorParams()
+    if spec == "ideal":
+        return SensorParams.ideal()
+    raise InvalidOptionError(
+        f"sensors: expected 'realistic', 'ideal' or a SensorParams, found {spec!r}"
+    )
+
+
+def _mapping(options: Mapping[str, Any], key: str) -> Mapping[str, Any]:
+    v = options[key]
+    if not isinstance(v, Mapping):
+        raise InvalidOptionError(f"options[{key!r}]: expected a mapping, found {v!r}")
+    return v
+
+
+class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    r"""Rotary (Furuta) inverted pendulum whose link extends and contracts while balanced.
+
+    ## Description
+    A DC motor turns a horizontal arm (angle θ1); at the arm's end a pendulum swings freely
+    (angle θ2, 0 upright). A rack and pinion drives an extension out along the pendulum by
+    d ∈ [0, stroke], which multiplies the pendulum's inertia J2 by up to 5.75 with the default
+    geometry. The plant is the nonlinear model of Ratiroch-Anant, Anabuki and Hirata, eq. (1)-(3),
+    in current units, plus the terms a moving extension adds (``rip_env.dynamics``). The
+    extension follows a scenario's target profile through a speed- and acceleration-limited
+    drive; the agent does not command it.
+
+    ## Action space
+    ``Box(-i_max, i_max, (1,), float32)``
+
+    | index | name | unit | bounds |
+    |---|---|---|---|
+    | 0 | motor current command i | A | [-i_max, i_max], default i_max = 10 |
+
+    Commands outside the bounds are saturated by the amplifier (as on the real drive); NaN,
+    infinite or wrongly shaped actions raise ``InvalidActionError``.
+
+    ## Observation space
+    Everything is what the sensors report (encoders quantized, current noisy), so the same
+    observation comes from the hardware backend. ``obs_mode="state"`` (default),
+    ``Box(float32, (6,))``:
+
+    | index | name | unit | bounds |
+    |---|---|---|---|
+    | 0 | θ1 arm angle (encoder) | rad | (-inf, inf) |
+    | 1 | θ̇1 backward difference of θ1 over control_dt | rad/s | (-inf, inf) |
+    | 2 | θ2 pendulum angle (encoder), wrapped, 0 upright | rad | [-π, π] |
+    | 3 | θ̇2 backward difference of θ2 (wrapped) over control_dt | rad/s | (-inf, inf) |
+    | 4 | d extension (position sensor) | m | [0, stroke] |
+    | 5 | i measured motor current | A | (-inf, inf) |
+
+    ``obs_mode="sensors"``, ``Box(float32, (4,))``: only the raw measurements
+
+    | index | name | unit | bounds |
+    |---|---|---|---|
+    | 0 | θ1 arm angle (encoder) | rad | (-inf, inf) |
+    | 1 | θ2 pendulum angle (encoder), wrapped, 0 upright | rad | [-π, π] |
+    | 2 | i measured motor current | A | (-inf, inf) |
+    | 3 | d extension (position sensor) | m | [0, stroke] |
+
+    ## Rewards
+    Per step, scaled by ``control_dt`` so that returns are per second of simulated time and
+    compare across control periods::
+
+        cost   = w1·θ1² + w2·Δθ2² + wi·u²          (measured angles, applied command u [A])
+        reward = control_dt · (2 − min(cost, 1))
+
+    with (w1, w2, wi) = ``reward_weights`` = (0.01, 1.0, 0.01), the LQR weights Q = diag(1, ·,
+    100, ·), r = 1 of Table 2 divided by 100, and Δθ2 = θ2 (balance) or wrap(θ2 − π) (hanging).
+    Every step alive earns at least ``control_dt``, and termination forfeits all later reward,
+    so falling early never pays. Velocities are left out: their backward differences carry
+    quantization noise that would make the reward depend on the sensor model. A 20 s episode
+    kept perfectly upright returns 40.
+
+    ## Starting state
+    ``task="balance"``: θ1, θ2 ~ U(-0.05, 0.05) rad, θ̇1, θ̇2 ~ U(-0.05, 0.05) rad/s, at rest
+    extension d*(0). ``task="hanging"``: at rest hanging down (θ2 = π). ``options["state"]``
+    sets [θ1, θ̇1, θ2, θ̇2] exactly.
+
+    ## Episode end
+    Termination: |θ2| > ``theta2_limit`` (balance task only, default 0.5 rad), or
+    |θ1| > ``arm_travel`` (default π rad). Truncation: ``gym.make`` wraps the env in
+    ``TimeLimit(max_episode_steps=20000)``, i.e. 20 s at the default 1 ms control period;
+    pass ``max_episode_steps`` to ``gym.make`` for another horizon or control period.
+
+    ## Arguments
+    ``gym.make("RotaryPendulumExtensible-v0", **kwargs)`` with
+
+    - ``task``: ``"balance"`` (default) or ``"hanging"``.
+    - ``obs_mode``: ``"state"`` (default) or ``"sensors"``.
+    - ``sensors``: ``"realistic"`` (default: 4096-count encoders, 0.02 A noise, 0.01 A offset),
+      ``"ideal"`` or a ``SensorParams``.
+    - ``params``: a ``PlantParams`` (default: Table 1 at d = 0, ``docs/geometry.md``).
+    - ``control_dt`` [s], default 1e-3; ``physics_dt`` [s], default 1e-3 (the paper's T).
+      ``control_dt`` must be an integer multiple of ``physics_dt`` (else ``ValueError``).
+    - ``extension``: the default extension profile (``rip_env.extension``), default constant 0.
+    - ``theta2_limit`` [rad], ``reward_weights`` (w1, w2, wi), ``init_noise`` [rad, rad/s].
+    - ``render_mode``: ``"rgb_array"`` or ``"human"`` (needs pygame: ``pip install rip-env[render]``).
+    - ``backend``: ``"sim"`` (default) or ``"hardware"`` with ``port=`` and the bridge's
+      keyword arguments (``rip_env.hardware``).
+
+    ``reset(seed=..., options=...)`` options: ``state`` (4 numbers), ``extension`` (a number [m]
+    or a profile mapping), ``params`` (PlantParams field overrides for this episode),
+    ``randomize`` (field → (low, high), drawn uniformly from the env's generator) and
+    ``sensors`` (SensorParams field overrides). Unknown keys raise ``InvalidOptionError``.
+
+    ## Info
+    Every step: ``time`` [s], ``extension_target`` [m]. Simulated backend also: ``sigma`` (true
+    σ at the true extension, shape (6,)), ``extension`` (true d [m]), ``extension_rate`` [m/s],
+    ``state`` (true [θ1, θ̇1, θ2, θ̇2]) and ``current`` (true motor current [A]).
+
+    ## Version history
+    - v0: initial release.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    def __init__(
+        self,
+        task: str = "balance",
+        obs_mode: str = "state",
+        sensors: str | SensorParams = "realistic",
+        params: PlantParams | None = None,
+        control_dt: float = 1e-3,
+        physics_dt: float = 1e-3,
+        extension: Mapping[str, Any] | float = 0.0,
+        theta2_limit: float = 0.5,
+        reward_weights: tuple[float, float, float] = (0.01, 1.0, 0.01),
+        init_noise: float = 0.05,
+        render_mode: str | None = None,
+        backend: str = "sim",
+        **backend_kwargs: Any,
+    ) -> None:
+        if task not in TASKS:
+            raise InvalidOptionError(f"task: expected one of {TASKS}, found {task!r}")
+        if obs_mode not in OBS_MODES:
+            raise InvalidOptionError(f"obs_mode: expected one of {OBS_MODES}, found {obs_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise InvalidOptionError(
+                f"render_mode: expected None or one of {self.metadata['render_modes']}, found {render_mode!r}"
+            )
+        if params is not None and not isinstance(params, PlantParams):
+            raise InvalidOptionError(f"params: expected a PlantParams, found {params!r}")
+        if not (isinstance(theta2_limit, (int, float)) and 0 < theta2_limit <= math.pi):
+            raise InvalidOptionError(f"theta2_limit: expected a number in (0, π] rad, found {theta2_limit!r}")
+        w = np.asarray(reward_weights, dtype=float)
+        if w.shape != (3,) or not np.all(np.isfinite(w)) or np.any(w < 0):
+            raise InvalidOptionError(
+                f"reward_weights: expected 3 finite non-negative numbers, found {reward_weights!r}"
+            )
+        if not (isinstance(init_noise, (int, float)) and 0 <= init_noise < 1):
+            raise InvalidOptionError(f"init_noise: expected a number in [0, 1), found {init_noise!r}")
+        self.task = task
+        self.obs_mode = obs_mode
+        self.params = params if params is not None else PlantParams()
+        self.sensor_params = _sensor_params(sensors)
+        self.theta2_limit = float(theta2_limit)
+        self.reward_weights = (float(w[0]), float(w[1]), float(w[2]))
+        self.init_noise = float(init_noise)
+        self.render_mode = render_mode
+        self.backend_name = backend
+        self._backend: Backend = self._make_backend(backend, control_dt, physics_dt, backend_kwargs)
+        self.control_dt = self._backend.control_dt
+        self._default_extension = extension
+        # Validate the default profile now, not at the first reset.
+        parse_extension(extension, self.params.stroke, np.random.default_rng(0))
+
+        i_max = float(self._backend_limits()[0])
+        stroke = float(self._backend_limits()[1])
+        self.action_space = spaces.Box(-i_max, i_max, shape=(1,), dtype=np.float32)
+        inf = np.inf
+        if obs_mode == "state":
+            low = np.array([-inf, -inf, -np.pi, -inf, 0.0, -inf], dtype=np.float32)
+            high = np.array([inf, inf, np.pi, inf, stroke, inf], dtype=np.float32)
+        else:
+            low = np.array([-inf, -np.pi, -inf, 0.0], dtype=np.float32)
+            high = np.array([inf, np.pi, inf, stroke], dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+
+        self._episode_params = self.params
+        self._profile: ExtensionProfile = constant(0.0)
+        self._last: Measurement | None = None
+        self._obs = np.zeros(self.observation_space.shape, dtype=np.float32)
+        self._u = 0.0
+        self._renderer: Any = None
+
+    # ------------------------------------------------------------------ construction
+    def _make_backend(
+        self, backend: str, control_dt: float, physics_dt: float, kwargs: dict[str, Any]
+    ) -> Backend:
+        if backend == "sim":
+            if kwargs:
+                raise InvalidOptionError(
+                    f"unknown argument(s) {sorted(kwargs)} for the simulated backend"
+                )
+            from rip_env.backends.sim import SimBackend
+
+            return SimBackend(self.params, self.sensor_params, control_dt, physics_dt)
+        if backend == "hardware":
+            from rip_env.hardware.bridge import HardwareBackend
+
+            return HardwareBackend(control_dt=control_dt, **kwargs)
+        raise InvalidOptionError(f"backend: expected 'sim' or 'hardware', found {backend!r}")
+
+    def _backend_limits(self) -> tuple[float, float, float]:
+        """(i_max A, stroke m, arm travel rad) as the backend reports them."""
+        b: Any = self._backend
+        if hasattr(b, "limits"):
+            return b.limits()
+        return (self.params.current_max, self.params.stroke, self.params.arm_travel)
+
+    # ------------------------------------------------------------------ reset
+    def _episode_plant(self, options: Mapping[str, Any]) -> tuple[PlantParams, SensorParams]:
+        params, sensors = self.params, self.sensor_params
+        try:
+            if "params" in options:
+                params = params.replace(**dict(_mapping(options, "params")))
+            if "randomize" in options:
+                draws: dict[str, float] = {}
+                for name, bounds in _mapping(options, "randomize").items():
+                    b = np.asarray(bounds, dtype=float)
+                    if b.shape != (2,) or not np.all(np.isfinite(b)) or b[0] > b[1]:
+                        raise InvalidOptionError(
+                            f"randomize[{name!r}]: expected (low, high) with low <= high, found {bounds!r}"
+                        )
+                    draws[name] = float(self.np_random.uniform(b[0], b[1]))
+                params = params.replace(**draws)
+            if "sensors" in options:
+                sensors = sensors.replace(**dict(_mapping(options, "sensors")))
+        except InvalidParameterError as e:
+            raise InvalidOptionError(f"reset options: {e}") from e
+        except TypeError as e:
+            raise InvalidOptionError(f"reset options: {e}") from e
+        return params, sensors
+
+    def _initial_state(self, options: Mapping[str, Any]) -> NDArray[np.float64]:
+        if "state" in options:
+            try:
+                s = np.asarray(options["state"], dtype=float)
+            except (TypeError, ValueError) as e:
+                raise InvalidOptionError(f"options['state']: expected 4 numbers, found {options['state']!r}") from e
+            if s.shape != (4,) or not np.all(np.isfinite(s)):
+                raise InvalidOptionError(
+                    f"options['state']: expected 4 finite numbers [θ1, θ̇1, θ2, θ̇2], found {options['state']!r}"
+                )
+            return s.copy()
+        if self.task == "hanging":
+            return np.array([0.0, 0.0, math.pi, 0.0])
+        return self.np_random.uniform(-self.init_noise, self.init_noise, size=4)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = {} if options is None else options
+        if not isinstance(options, Mapping):
+            raise InvalidOptionError(f"options: expected a mapping, found {options!r}")
+        unknown = sorted(set(options) - set(RESET_OPTIONS))
+        if unknown:
+            raise InvalidOptionError(
+                f"unknown reset option(s) {unknown}; expected some of {list(RESET_OPTIONS)}"
+            )
+        sim_only = [k for k in ("params", "randomize", "sensors", "state") if k in options]
+        if sim_only and self.backend_name != "sim":
+            raise InvalidOptionError(
+                f"reset option(s) {sim_only} only exist on the simulated backend"
+            )
+        params, sensors = self._episode_plant(options)
+        self._episode_params = params
+        self._profile = parse_extension(
+            options.get("extension", self._default_extension), params.stroke, self.np_random
+        )
+        x0 = self._initial_state(options)
+        m = self._backend.reset(
+            self.np_random, x0, self._profile.target(0.0),
+            params if self.backend_name == "sim" else None,
+            sensors if self.backend_name == "sim" else None,
+        )
+        self._last = m
+        self._u = 0.0
+        self._fill_obs(m, 0.0, 0.0)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), self._info(m, self._profile.target(0.0))
+
+    # ------------------------------------------------------------------ step
+    def _fill_obs(self, m: Measurement, w1: float, w2: float) -> None:
+        o = self._obs
+        if self.obs_mode == "state":
+            o[0], o[1], o[2], o[3], o[4], o[5] = m.theta1, w1, m.theta2, w2, m.extension, m.current
+        else:
+            o[0], o[1], o[2], o[3] = m.theta1, m.theta2, m.current, m.extension
+
+    def _info(self, m: Measurement, target: float) -> dict[str, Any]:
+        info: dict[str, Any] = {"time": m.time, "extension_target": target}
+        truth = self._backend.truth()
+        if truth is not None:
+            info["sigma"] = sigma(self._episode_params, truth.extension)
+            info["extension"] = truth.extension
+            info["extension_rate"] = truth.extension_rate
+            info["state"] = truth.state
+            info["current"] = truth.current
+        else:
+            info["flags"] = m.flags
+        return info
+
+    @staticmethod
+    def _command(action: Any) -> float:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as e:
+            raise InvalidActionError(f"action: expected a numeric array of shape (1,), found {action!r}") from e
+        if a.shape != (1,) and a.shape != ():
+            raise InvalidActionError(f"action: expected shape (1,), found shape {a.shape}")
+        u = float(a.reshape(-1)[0])
+        if not math.isfinite(u):
+            raise InvalidActionError(f"action: expected a finite current [A], found {u!r}")
+        return u
+
+    def step(
+        self, action: NDArray[np.float32]
+    ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
+        if self._last is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        u_cmd = self._command(action)
+        i_max = self._episode_params.current_max
+        u = min(max(u_cmd, -i_max), i_max)
+        prev = self._last
+        target = self._profile.target(prev.time)
+        m = self._backend.step(u, target)
+        dt = self.control_dt
+        w1 = (m.theta1 - prev.theta1) / dt
+        w2 = wrap_angle(m.theta2 - prev.theta2) / dt
+        self._last = m
+        self._u = u
+        self._fill_obs(m, w1, w2)
+
+        th2_dev = m.theta2 if self.task == "balance" else wrap_angle(m.theta2 - math.pi)
+        wq1, wq2, wi = self.reward_weights
+        cost = wq1 * m.theta1 * m.theta1 + wq2 * th2_dev * th2_dev + wi * u * u
+        reward = dt * (2.0 - min(cost, 1.0))
+        terminated = abs(m.theta1) > self._episode_params.arm_travel or (
+            self.task == "balance" and abs(m.theta2) > self.theta2_limit
+        )
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), reward, terminated, False, self._info(m, target)
+
+    # ------------------------------------------------------------------ render / close
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._renderer is None:
+            from rip_env.render import Renderer
+
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+        m = self._last
+        if m is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        truth = self._backend.truth()
+        th1, th2, d = (
+            (float(truth.state[0]), float(truth.state[2]), truth.extension)
+            if truth is not None
+            else (m.theta1, m.theta2, m.extension)
+        )
+        return self._renderer.draw(th1, th2, d, self._episode_params, self._u)
+
+    def close(self) -> None:
+        self._backend.close()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    @property
+    def episode_params(self) -> PlantParams:
+        """The plant parameters of the current episode (after overrides and randomization)."""
+        return self._episode_params
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Renderers and hardware ports do not pickle; a copied env starts without them.
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
