@@ -170,15 +170,25 @@ def drive_acceleration(
 ) -> float:
     """Extension drive: acceleration [m/s²] for the next step of h [s] towards ``target`` [m].
 
-    A discrete time-optimal tracker within the drive's speed and acceleration limits: it asks
-    for the largest speed from which it can still stop at the target, then accelerates towards
-    it, clipped to ±a_max. The target is clipped to the stroke.
+    A discrete time-optimal tracker within the drive's speed and acceleration limits. With
+    e = target - (d + v·h/2) (the distance left once this step's mean speed is spent), it asks
+    for the end-of-step speed V from which it can still stop at the target with constant
+    deceleration a_max, V² + a_max·h·V = 2·a_max·|e|, i.e. the braking curve evaluated at the
+    end of the step rather than at its start (which overshoots by about v·h/2). Close to the
+    target that curve has slope 2/h, which makes the discrete loop marginally stable (it
+    chatters at ±a_max around the target), so the speed is also capped at |e|/(2h): there
+    the distance left halves every step. The result is clipped to ±v_max and the
+    acceleration to ±a_max; the target is clipped to the stroke.
     """
     vmax = c[K_VMAX]
     amax = c[K_AMAX]
     tgt = min(max(target, 0.0), c[K_STROKE])
     e = tgt - (d + 0.5 * v * h)
-    v_des = math.sqrt(2.0 * amax * abs(e))
+    half = 0.5 * amax * h
+    v_des = math.sqrt(half * half + 2.0 * amax * abs(e)) - half
+    v_lin = abs(e) / (2.0 * h)
+    if v_lin < v_des:
+        v_des = v_lin
     if v_des > vmax:
         v_des = vmax
     if e < 0.0:
