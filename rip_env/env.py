@@ -38,6 +38,11 @@ def _mapping(options: Mapping[str, Any], key: str) -> Mapping[str, Any]:
     v = options[key]
     if not isinstance(v, Mapping):
         raise InvalidOptionError(f"options[{key!r}]: expected a mapping, found {v!r}")
+    bad = [k for k in v if not isinstance(k, str)]
+    if bad:
+        raise InvalidOptionError(
+            f"options[{key!r}]: expected field names (str) as keys, found {bad!r}"
+        )
     return v
 
 
@@ -58,10 +63,14 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
 
     | index | name | unit | bounds |
     |---|---|---|---|
-    | 0 | motor current command i | A | [-i_max, i_max], default i_max = 10 |
+    | 0 | motor current command i | A | [-i_max, i_max] |
 
-    Commands outside the bounds are saturated by the amplifier (as on the real drive); NaN,
-    infinite or wrongly shaped actions raise ``InvalidActionError``.
+    with i_max = ``params.current_max`` (default 10 A). The action is the physical current, as
+    on the real drive and for the LQR agents; wrap the env in ``gymnasium.wrappers.RescaleAction``
+    where a learner wants [-1, 1] (gymnasium's and stable-baselines3's ``check_env`` recommend it,
+    and that recommendation is their only warning). Commands outside the bounds are saturated by
+    the amplifier (as on the real drive); NaN, infinite, non-numeric or wrongly shaped actions
+    raise ``InvalidActionError``.
 
     ## Observation space
     Everything is what the sensors report (encoders quantized, current noisy), so the same
@@ -70,21 +79,28 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
 
     | index | name | unit | bounds |
     |---|---|---|---|
-    | 0 | θ1 arm angle (encoder) | rad | (-inf, inf) |
-    | 1 | θ̇1 backward difference of θ1 over control_dt | rad/s | (-inf, inf) |
+    | 0 | θ1 arm angle (encoder) | rad | ±(arm_travel + π) |
+    | 1 | θ̇1 backward difference of θ1 over control_dt | rad/s | ±2·(arm_travel + π)/control_dt |
     | 2 | θ2 pendulum angle (encoder), wrapped, 0 upright | rad | [-π, π] |
-    | 3 | θ̇2 backward difference of θ2 (wrapped) over control_dt | rad/s | (-inf, inf) |
-    | 4 | d extension (position sensor) | m | [0, stroke] |
-    | 5 | i measured motor current | A | (-inf, inf) |
+    | 3 | θ̇2 backward difference of θ2 (wrapped) over control_dt | rad/s | ±π/control_dt |
+    | 4 | d extension (position sensor) | m | [0, stroke + extension_resolution/2] |
+    | 5 | i measured motor current | A | ±current_range |
 
     ``obs_mode="sensors"``, ``Box(float32, (4,))``: only the raw measurements
 
     | index | name | unit | bounds |
     |---|---|---|---|
-    | 0 | θ1 arm angle (encoder) | rad | (-inf, inf) |
+    | 0 | θ1 arm angle (encoder) | rad | ±(arm_travel + π) |
     | 1 | θ2 pendulum angle (encoder), wrapped, 0 upright | rad | [-π, π] |
-    | 2 | i measured motor current | A | (-inf, inf) |
-    | 3 | d extension (position sensor) | m | [0, stroke] |
+    | 2 | i measured motor current | A | ±current_range |
+    | 3 | d extension (position sensor) | m | [0, stroke + extension_resolution/2] |
+
+    Bounds use ``params`` (arm_travel default π rad, stroke 0.6 m) and the sensor model
+    (current_range 12.5 A and extension_resolution 1e-4 m realistic; 1e9 A and 0 ideal). The
+    episode ends once |θ1| > arm_travel, so θ1 overshoots by less than half a turn unless the
+    arm turns faster than π/control_dt; the current sensor saturates at ±current_range; the
+    extension sensor rounds to its resolution. Reset options that would widen these bounds
+    raise ``InvalidOptionError``: the spaces are fixed at construction.
 
     ## Rewards
     Per step, scaled by ``control_dt`` so that returns are per second of simulated time and
@@ -130,7 +146,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
     ``reset(seed=..., options=...)`` options: ``state`` (4 numbers), ``extension`` (a number [m]
     or a profile mapping), ``params`` (PlantParams field overrides for this episode),
     ``randomize`` (field → (low, high), drawn uniformly from the env's generator) and
-    ``sensors`` (SensorParams field overrides). Unknown keys raise ``InvalidOptionError``.
+    ``sensors`` (SensorParams field overrides). Unknown keys, ill-typed or impossible values,
+    an extension outside the stroke, |θ1| > arm_travel in ``state`` and overrides that would
+    widen the observation bounds raise ``InvalidOptionError`` (a ``ValueError``).
 
     ## Info
     Every step: ``time`` [s], ``extension_target`` [m]. Simulated backend also: ``sigma`` (true
@@ -169,14 +187,16 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             )
         if params is not None and not isinstance(params, PlantParams):
             raise InvalidOptionError(f"params: expected a PlantParams, found {params!r}")
-        if not (isinstance(theta2_limit, (int, float)) and 0 < theta2_limit <= math.pi):
+        if isinstance(theta2_limit, bool) or not (
+            isinstance(theta2_limit, (int, float)) and 0 < theta2_limit <= math.pi
+        ):
             raise InvalidOptionError(f"theta2_limit: expected a number in (0, π] rad, found {theta2_limit!r}")
         w = np.asarray(reward_weights, dtype=float)
         if w.shape != (3,) or not np.all(np.isfinite(w)) or np.any(w < 0):
             raise InvalidOptionError(
                 f"reward_weights: expected 3 finite non-negative numbers, found {reward_weights!r}"
             )
-        if not (isinstance(init_noise, (int, float)) and 0 <= init_noise < 1):
+        if isinstance(init_noise, bool) or not (isinstance(init_noise, (int, float)) and 0 <= init_noise < 1):
             raise InvalidOptionError(f"init_noise: expected a number in [0, 1), found {init_noise!r}")
         self.task = task
         self.obs_mode = obs_mode
@@ -193,16 +213,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         # Validate the default profile now, not at the first reset.
         parse_extension(extension, self.params.stroke, np.random.default_rng(0))
 
-        i_max = float(self._backend_limits()[0])
-        stroke = float(self._backend_limits()[1])
+        i_max, stroke, travel = (float(v) for v in self._backend_limits())
         self.action_space = spaces.Box(-i_max, i_max, shape=(1,), dtype=np.float32)
-        inf = np.inf
-        if obs_mode == "state":
-            low = np.array([-inf, -inf, -np.pi, -inf, 0.0, -inf], dtype=np.float32)
-            high = np.array([inf, inf, np.pi, inf, stroke, inf], dtype=np.float32)
-        else:
-            low = np.array([-inf, -np.pi, -inf, 0.0], dtype=np.float32)
-            high = np.array([inf, np.pi, inf, stroke], dtype=np.float32)
+        low, high = self._obs_bounds(stroke, travel, self.sensor_params)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
 
         self._episode_params = self.params
@@ -230,6 +243,26 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             return HardwareBackend(control_dt=control_dt, **kwargs)
         raise InvalidOptionError(f"backend: expected 'sim' or 'hardware', found {backend!r}")
 
+    def _obs_bounds(
+        self, stroke: float, arm_travel: float, sensors: SensorParams
+    ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Bounds (low, high) of the observation for a plant of this stroke [m], arm travel
+        [rad] and sensor model, in the order of ``obs_mode`` (class docstring)."""
+        # The episode ends once |θ1| > arm_travel, so the last sample overshoots by less than
+        # half a turn unless the arm turns faster than π/control_dt (3142 rad/s at 1 ms).
+        th1 = arm_travel + math.pi
+        w1 = 2.0 * th1 / self.control_dt
+        # θ2 is wrapped to [-π, π) and its difference wrapped again: at most π per sample.
+        w2 = math.pi / self.control_dt
+        i = sensors.current_range
+        d = stroke + 0.5 * sensors.extension_resolution
+        if self.obs_mode == "state":
+            low = [-th1, -w1, -math.pi, -w2, 0.0, -i]
+            high = [th1, w1, math.pi, w2, d, i]
+        else:
+            low, high = [-th1, -math.pi, -i, 0.0], [th1, math.pi, i, d]
+        return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
+
     def _backend_limits(self) -> tuple[float, float, float]:
         """(i_max A, stroke m, arm travel rad) as the backend reports them."""
         b: Any = self._backend
@@ -246,11 +279,13 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             if "randomize" in options:
                 draws: dict[str, float] = {}
                 for name, bounds in _mapping(options, "randomize").items():
-                    b = np.asarray(bounds, dtype=float)
+                    expected = f"randomize[{name!r}]: expected finite (low, high) with low <= high"
+                    try:
+                        b = np.asarray(bounds, dtype=float)
+                    except (TypeError, ValueError) as e:
+                        raise InvalidOptionError(f"{expected}, found {bounds!r}") from e
                     if b.shape != (2,) or not np.all(np.isfinite(b)) or b[0] > b[1]:
-                        raise InvalidOptionError(
-                            f"randomize[{name!r}]: expected (low, high) with low <= high, found {bounds!r}"
-                        )
+                        raise InvalidOptionError(f"{expected}, found {bounds!r}")
                     draws[name] = float(self.np_random.uniform(b[0], b[1]))
                 params = params.replace(**draws)
             if "sensors" in options:
@@ -261,6 +296,20 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             raise InvalidOptionError(f"reset options: {e}") from e
         return params, sensors
 
+    def _check_within_space(self, params: PlantParams, sensors: SensorParams) -> None:
+        """Refuse episode overrides whose observations could leave the fixed observation space."""
+        low, high = self._obs_bounds(params.stroke, params.arm_travel, sensors)
+        if np.any(low < self.observation_space.low) or np.any(high > self.observation_space.high):
+            raise InvalidOptionError(
+                "reset options: expected stroke, arm_travel, current_range and "
+                "extension_resolution no larger than at construction (the observation space is "
+                f"fixed then: bounds {self.observation_space.high.tolist()}), found "
+                f"stroke={params.stroke!r}, arm_travel={params.arm_travel!r}, "
+                f"current_range={sensors.current_range!r}, "
+                f"extension_resolution={sensors.extension_resolution!r}; pass larger values to "
+                "the constructor instead"
+            )
+
     def _initial_state(self, options: Mapping[str, Any]) -> NDArray[np.float64]:
         if "state" in options:
             try:
@@ -270,6 +319,11 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             if s.shape != (4,) or not np.all(np.isfinite(s)):
                 raise InvalidOptionError(
                     f"options['state']: expected 4 finite numbers [θ1, θ̇1, θ2, θ̇2], found {options['state']!r}"
+                )
+            travel = self._episode_params.arm_travel
+            if abs(s[0]) > travel:
+                raise InvalidOptionError(
+                    f"options['state']: expected |θ1| <= arm_travel = {travel!r} rad, found θ1 = {float(s[0])!r}"
                 )
             return s.copy()
         if self.task == "hanging":
@@ -294,6 +348,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
                 f"reset option(s) {sim_only} only exist on the simulated backend"
             )
         params, sensors = self._episode_plant(options)
+        self._check_within_space(params, sensors)
         self._episode_params = params
         self._profile = parse_extension(
             options.get("extension", self._default_extension), params.stroke, self.np_random
@@ -335,9 +390,14 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
     @staticmethod
     def _command(action: Any) -> float:
         try:
-            a = np.asarray(action, dtype=np.float64)
+            a = np.asarray(action)
         except (TypeError, ValueError) as e:
             raise InvalidActionError(f"action: expected a numeric array of shape (1,), found {action!r}") from e
+        # Strings, None, objects, complex numbers and booleans are not currents.
+        if a.dtype.kind not in "iuf":
+            raise InvalidActionError(
+                f"action: expected a real numeric array of shape (1,), found {action!r} (dtype {a.dtype})"
+            )
         if a.shape != (1,) and a.shape != ():
             raise InvalidActionError(f"action: expected shape (1,), found shape {a.shape}")
         u = float(a.reshape(-1)[0])
@@ -367,9 +427,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         wq1, wq2, wi = self.reward_weights
         cost = wq1 * m.theta1 * m.theta1 + wq2 * th2_dev * th2_dev + wi * u * u
         reward = dt * (2.0 - min(cost, 1.0))
-        terminated = abs(m.theta1) > self._episode_params.arm_travel or (
+        terminated = bool(abs(m.theta1) > self._episode_params.arm_travel or (
             self.task == "balance" and abs(m.theta2) > self.theta2_limit
-        )
+        ))
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), reward, terminated, False, self._info(m, target)
