@@ -1,0 +1,1 @@
+"""Benchmark scripts: the agent comparison (run.py) and the speed table (perf.py)."""

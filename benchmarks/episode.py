@@ -1,0 +1,284 @@
+"""One benchmark episode: build the agent and the env, roll out, record, compute the metrics.
+
+``run_episode(EpisodeSpec) -> EpisodeResult`` is the unit of work the executors distribute.
+Its result depends only on the spec (agent, scenario, seed, horizon): the env is seeded by
+``reset(seed=spec.seed)`` and the agent is built fresh for every episode, so the same grid
+gives the same numbers on any number of processes or Ray workers. Only the predict timings
+differ between runs.
+
+The agent sees the env's observation only. What it exposes for inspection is read after each
+``predict`` through ``getattr``, so agents without it still run: ``sigma_hat`` (6 numbers),
+``gain`` (F, 4 numbers), ``phase`` (any value; recorded by its ``str``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+import rip_env  # noqa: F401  (registers the env id)
+from agents.base import Agent
+from agents.registry import AGENTS, make_agent
+from benchmarks import metrics
+from benchmarks.reference import REFERENCE_AGENT, ReferenceLQR
+from benchmarks.scenarios import get_scenario
+from rip_env import ENV_ID
+from rip_env.errors import InvalidActionError, InvalidOptionError
+from rip_env.params import PlantParams
+
+OBS_MODES_TRIED: tuple[str, ...] = ("sensors", "state")
+"""Observation modes offered to an agent, in order, when it does not say which it needs."""
+CONTROL_DTS_TRIED: tuple[float, ...] = (1e-3, 2e-3, 5e-3, 1e-2, 2e-2)
+"""Control periods [s] offered to an agent whose factory refuses the default 1 ms."""
+CONVERGENCE_TOL = 0.05
+"""σ̂ has converged when σ̂2 and σ̂3 stay within 5 % of the truth (``metrics.time_to_converge``)."""
+EXTENSION_SETTLED_TOL = 1e-3
+"""The extension has stopped moving once it stays within 1 mm of its final value [m]."""
+
+METRIC_NAMES: tuple[str, ...] = (
+    "success",
+    "time_upright",
+    "ise_theta2",
+    "rms_theta1",
+    "rms_current",
+    "peak_current",
+    "sigma_error",
+    "t_converge",
+    "redesigns",
+)
+"""Per-episode metrics (``EpisodeResult.metrics``), in table order."""
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """How to build an agent: its registry name and the env it needs."""
+
+    name: str
+    obs_mode: str
+    control_dt: float
+    """Control period [s]."""
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One cell of the benchmark grid."""
+
+    index: int
+    """Position in the grid; results are put back in this order."""
+    agent: AgentSpec
+    scenario: str
+    seed: int
+    duration: float
+    """Episode horizon [s]."""
+    record: bool = False
+    """Return the decimated trajectory (for the time-series plots)."""
+    record_period: float = 0.005
+    """Sample period of the returned trajectory [s]."""
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode produced."""
+
+    spec: EpisodeSpec
+    metrics: dict[str, float]
+    """``METRIC_NAMES`` → value (NaN where it does not apply)."""
+    latency: NDArray[np.int64]
+    """``metrics.latency_histogram`` of the agent's predict times [µs]."""
+    n_steps: int
+    terminated: bool
+    error: str | None = None
+    """An action the env refused (``InvalidActionError``) ends the episode as a failure."""
+    trajectory: dict[str, NDArray[np.float64]] | None = None
+    phases: list[str] = field(default_factory=list)
+    """Phase names; the trajectory's ``phase`` column holds indices into this list."""
+
+
+def nominal_params() -> PlantParams:
+    """The nominal plant every agent is designed from (Table 1 at d = 0)."""
+    return PlantParams()
+
+
+def build_agent(spec: AgentSpec) -> Agent:
+    """A fresh agent for ``spec`` (``reference-lqr`` or a name of ``agents.registry``)."""
+    if spec.name == REFERENCE_AGENT:
+        return ReferenceLQR(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params())
+    return make_agent(
+        spec.name, obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params()
+    )
+
+
+def known_agents() -> list[str]:
+    """Every name ``--agents`` accepts: the registry's and the reference."""
+    return [*AGENTS, REFERENCE_AGENT]
+
+
+def resolve_agent(name: str) -> tuple[AgentSpec | None, str | None]:
+    """Find the observation mode and control period agent ``name`` runs with.
+
+    The agent is built once: first with each of ``OBS_MODES_TRIED`` at 1 ms, then at the
+    other ``CONTROL_DTS_TRIED``; the first construction that succeeds wins, and the agent's
+    own ``obs_mode`` and ``control_dt`` attributes (if it has them) override what was asked.
+
+    Returns
+    -------
+    (spec, None) when the agent can run, (None, note) with a one-line reason when it cannot
+    (its module is not importable yet, its model file is missing, it refuses every setting).
+    """
+    if name != REFERENCE_AGENT:
+        if name not in AGENTS:
+            raise InvalidOptionError(f"agent: expected one of {known_agents()}, found {name!r}")
+        module = AGENTS[name].split(":")[0]
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            return None, f"skipped {name}: {module} is not importable ({e})"
+    last: Exception | None = None
+    for dt in CONTROL_DTS_TRIED:
+        for obs_mode in OBS_MODES_TRIED:
+            try:
+                agent = build_agent(AgentSpec(name, obs_mode, dt))
+            except (ValueError, OSError, ImportError, AttributeError, TypeError) as e:
+                # A factory signals "not this setting" or "not available" by raising; keep
+                # the last reason for the note.
+                last = e
+                continue
+            own_dt = getattr(agent, "control_dt", dt)
+            own_obs = getattr(agent, "obs_mode", obs_mode)
+            return AgentSpec(name, str(own_obs), float(own_dt)), None
+    return None, f"skipped {name}: could not be built ({type(last).__name__}: {last})"
+
+
+def _vector_attr(agent: Any, name: str, size: int) -> NDArray[np.float64] | None:
+    v = getattr(agent, name, None)
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=float).reshape(-1)
+    return a if a.size == size else None
+
+
+def run_episode(spec: EpisodeSpec) -> EpisodeResult:
+    """Roll out one episode of ``spec`` and compute its metrics (module docstring)."""
+    scenario = get_scenario(spec.scenario)
+    dt = spec.agent.control_dt
+    n_max = int(round(spec.duration / dt))
+    if n_max < 1:
+        raise InvalidOptionError(
+            f"duration: expected at least one control period ({dt} s), found {spec.duration!r} s"
+        )
+    env = gym.make(ENV_ID, obs_mode=spec.agent.obs_mode, control_dt=dt, max_episode_steps=n_max)
+    agent = build_agent(spec.agent)
+    obs, info = env.reset(seed=spec.seed, options=scenario.reset_options())
+    agent.reset()
+
+    t = np.full(n_max, np.nan)
+    theta1 = np.full(n_max, np.nan)
+    theta2 = np.full(n_max, np.nan)
+    current = np.full(n_max, np.nan)
+    extension = np.full(n_max, np.nan)
+    target = np.full(n_max, np.nan)
+    sigma = np.full((n_max, 6), np.nan)
+    latency_ns = np.zeros(n_max, dtype=np.int64)
+    has_sigma_hat = _vector_attr(agent, "sigma_hat", 6) is not None
+    has_gain = _vector_attr(agent, "gain", 4) is not None
+    has_phase = getattr(agent, "phase", None) is not None
+    sigma_hat = np.full((n_max, 6), np.nan) if has_sigma_hat else None
+    gain = np.full((n_max, 4), np.nan) if has_gain else None
+    phase = np.zeros(n_max, dtype=np.int64) if has_phase else None
+    phase_names: list[str] = []
+    phase_codes: dict[str, int] = {}
+
+    episode_start = np.ones(1, dtype=bool)
+    not_start = np.zeros(1, dtype=bool)
+    state: Any = None
+    terminated = False
+    error: str | None = None
+    n = 0
+    clock = time.perf_counter_ns
+    for k in range(n_max):
+        t0 = clock()
+        action, state = agent.predict(obs, state, episode_start, True)
+        latency_ns[k] = clock() - t0
+        episode_start = not_start
+        if sigma_hat is not None:
+            sh = _vector_attr(agent, "sigma_hat", 6)
+            if sh is not None:
+                sigma_hat[k] = sh
+        if gain is not None:
+            g = _vector_attr(agent, "gain", 4)
+            if g is not None:
+                gain[k] = g
+        if phase is not None:
+            p = str(getattr(agent, "phase", None))
+            code = phase_codes.get(p)
+            if code is None:
+                code = phase_codes[p] = len(phase_names)
+                phase_names.append(p)
+            phase[k] = code
+        try:
+            obs, _, terminated, _, info = env.step(np.asarray(action, dtype=np.float32).reshape(1))
+        except InvalidActionError as e:
+            error = f"{type(e).__name__}: {e}"
+            terminated = True
+            break
+        x = info["state"]
+        t[k] = info["time"]
+        theta1[k] = x[0]
+        theta2[k] = x[2]
+        current[k] = info["current"]
+        extension[k] = info["extension"]
+        target[k] = info["extension_target"]
+        sigma[k] = info["sigma"]
+        n = k + 1
+        if terminated:
+            break
+    env.close()
+
+    m: dict[str, float] = {
+        "success": 0.0 if terminated else 1.0,
+        "time_upright": metrics.time_upright(n, dt),
+        "ise_theta2": metrics.integral_square(theta2[:n], dt),
+        "rms_theta1": metrics.rms(theta1[:n]),
+        "rms_current": metrics.rms(current[:n]),
+        "peak_current": metrics.peak_abs(current[:n]),
+        "sigma_error": math.nan,
+        "t_converge": math.nan,
+        "redesigns": math.nan,
+    }
+    if sigma_hat is not None and n:
+        err = metrics.relative_error(sigma_hat[:n], sigma[:n])
+        m["sigma_error"] = float(err[-1])
+        settled = metrics.settle_time(t[:n], extension[:n], EXTENSION_SETTLED_TOL)
+        m["t_converge"] = metrics.time_to_converge(t[:n], err, CONVERGENCE_TOL, settled)
+    if gain is not None:
+        m["redesigns"] = float(metrics.count_redesigns(gain[:n]))
+
+    trajectory = None
+    if spec.record:
+        every = max(1, int(round(spec.record_period / dt)))
+        sl = slice(0, n, every)
+        trajectory = {
+            "t": t[sl], "theta1": theta1[sl], "theta2": theta2[sl], "current": current[sl],
+            "extension": extension[sl], "extension_target": target[sl], "sigma": sigma[sl],
+        }
+        if sigma_hat is not None:
+            trajectory["sigma_hat"] = sigma_hat[sl]
+        if phase is not None:
+            trajectory["phase"] = phase[sl].astype(float)
+    return EpisodeResult(
+        spec=spec,
+        metrics=m,
+        latency=metrics.latency_histogram(latency_ns[: max(n, 1)] / 1e3),
+        n_steps=n,
+        terminated=bool(terminated),
+        error=error,
+        trajectory=trajectory,
+        phases=phase_names,
+    )

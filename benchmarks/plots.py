@@ -1,0 +1,134 @@
+"""Benchmark figures (matplotlib, Agg backend, PNG).
+
+- ``timeseries_figure``: one representative episode of one scenario, every agent overlaid:
+  θ2, θ1, motor current, extension (true and target) and, for agents that expose σ̂ (the
+  self-tuning LQR), σ̂2 and σ̂3 against the truth with the agent's phases shaded.
+- ``metrics_figure``: success rate, mean time upright, ISE of θ2 and RMS current across
+  agents, grouped by scenario.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+import numpy as np  # noqa: E402
+
+from benchmarks.episode import EpisodeResult  # noqa: E402
+
+
+def _colors(agents: Sequence[str]) -> dict[str, Any]:
+    cmap = plt.get_cmap("tab10")
+    return {a: cmap(i % 10) for i, a in enumerate(agents)}
+
+
+def timeseries_figure(
+    results: Sequence[EpisodeResult], title: str, path: Path, bounds: frozenset[str] = frozenset()
+) -> Path:
+    """Write the time-series figure of ``results`` (one episode per agent, same scenario)."""
+    recorded = [r for r in results if r.trajectory is not None]
+    estimators = [r for r in recorded if "sigma_hat" in (r.trajectory or {})]
+    n_rows = 5 if estimators else 4
+    fig, axes = plt.subplots(n_rows, 1, figsize=(10, 2.1 * n_rows + 0.6), sharex=True)
+    colors = _colors([r.spec.agent.name for r in recorded])
+    ax_th2, ax_th1, ax_i, ax_d = axes[:4]
+    for r in recorded:
+        tr = r.trajectory or {}
+        name = r.spec.agent.name
+        label = f"{name} †" if name in bounds else name
+        if r.terminated:
+            label += f" (fell at {r.metrics['time_upright']:.1f} s)"
+        c = colors[name]
+        ax_th2.plot(tr["t"], tr["theta2"], color=c, lw=0.8, label=label)
+        ax_th1.plot(tr["t"], tr["theta1"], color=c, lw=0.8)
+        ax_i.plot(tr["t"], tr["current"], color=c, lw=0.5, alpha=0.8)
+    # The extension is the same for every agent until it falls: draw the longest episode.
+    longest = max(recorded, key=lambda r: r.n_steps, default=None)
+    if longest is not None and longest.trajectory is not None:
+        tr = longest.trajectory
+        ax_d.plot(tr["t"], tr["extension"], color="k", lw=1.0, label="d (true)")
+        ax_d.plot(tr["t"], tr["extension_target"], color="0.6", lw=1.0, ls="--", label="d* (target)")
+        ax_d.legend(loc="upper left", fontsize=7)
+    ax_th2.set_ylabel("θ2 [rad]")
+    ax_th1.set_ylabel("θ1 [rad]")
+    ax_i.set_ylabel("current [A]")
+    ax_d.set_ylabel("extension [m]")
+    ax_th2.legend(loc="upper right", fontsize=7, ncol=2)
+    if estimators:
+        ax_s = axes[4]
+        phase_colors = plt.get_cmap("Pastel1")
+        for r in estimators:
+            tr = r.trajectory or {}
+            c = colors[r.spec.agent.name]
+            ax_s.plot(tr["t"], tr["sigma"][:, 1], color="k", lw=0.8, ls="--")
+            ax_s.plot(tr["t"], tr["sigma"][:, 2], color="0.4", lw=0.8, ls="--")
+            ax_s.plot(tr["t"], tr["sigma_hat"][:, 1], color=c, lw=1.0, label=f"σ̂2 {r.spec.agent.name}")
+            ax_s.plot(tr["t"], tr["sigma_hat"][:, 2], color=c, lw=1.0, ls=":", label=f"σ̂3 {r.spec.agent.name}")
+        first = estimators[0]
+        tr = first.trajectory or {}
+        if "phase" in tr and first.phases:
+            t, ph = tr["t"], tr["phase"].astype(int)
+            edges = np.flatnonzero(np.diff(ph)) + 1
+            starts = np.concatenate(([0], edges))
+            ends = np.concatenate((edges, [len(ph) - 1]))
+            shown: set[int] = set()
+            for s, e in zip(starts, ends):
+                code = int(ph[s])
+                ax_s.axvspan(t[s], t[e], color=phase_colors(code % 9), alpha=0.5, lw=0,
+                             label=None if code in shown else f"phase: {first.phases[code]}")
+                shown.add(code)
+        ax_s.set_ylabel("σ2, σ3 [A s², A s²/m]")
+        ax_s.legend(loc="upper left", fontsize=7, ncol=3)
+        ax_s.set_ylim(bottom=0.0)
+        ax_s.set_title("dashed: true σ2 (black), σ3 (grey)", fontsize=8, loc="right")
+    axes[-1].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+_CHART_METRICS: tuple[tuple[str, str, bool], ...] = (
+    ("success_rate", "success rate", False),
+    ("time_upright", "mean time upright [s]", False),
+    ("ise_theta2", "ISE θ2 [rad² s]", True),
+    ("rms_current", "RMS current [A]", False),
+)
+
+
+def metrics_figure(
+    rows: Sequence[dict[str, Any]], path: Path, bounds: frozenset[str] = frozenset()
+) -> Path:
+    """Write a bar chart of the key metrics, agents side by side within each scenario."""
+    agents = list(dict.fromkeys(r["agent"] for r in rows))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
+    by = {(r["agent"], r["scenario"]): r for r in rows}
+    colors = _colors(agents)
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7))
+    x = np.arange(len(scenarios))
+    width = 0.8 / max(1, len(agents))
+    for ax, (key, label, log) in zip(axes.flat, _CHART_METRICS):
+        for j, a in enumerate(agents):
+            vals = [by[(a, s)][key] if (a, s) in by else np.nan for s in scenarios]
+            ax.bar(x + (j - (len(agents) - 1) / 2) * width, vals, width,
+                   color=colors[a], label=f"{a} †" if a in bounds else a,
+                   hatch="//" if a in bounds else None)
+        ax.set_xticks(x, scenarios, rotation=20, fontsize=8)
+        ax.set_ylabel(label)
+        if log:
+            ax.set_yscale("log")
+        ax.grid(True, axis="y", alpha=0.3)
+    axes.flat[0].legend(fontsize=7, ncol=2)
+    fig.suptitle("benchmark metrics by scenario († knows the true σ: an upper bound)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,229 @@
+#!/usr/bin/env python
+"""Compare the project's agents on the extensible rotary pendulum.
+
+``python benchmarks/run.py`` runs the default preset (every agent × the seven README
+scenarios × 10 seeds, 20 s episodes), prints the comparison in markdown and writes into
+``--out`` (default ``results/benchmark/``):
+
+- ``table.md``: the printed report;
+- ``summary.csv``: one row per agent and scenario; ``episodes.csv``: one row per episode;
+- ``results.json``: the configuration, notes, summary and episodes;
+- ``timeseries_<scenario>.png``: the first seed's episode of every agent;
+- ``metrics.png``: the key metrics across agents and scenarios.
+
+See ``docs/benchmarks.md`` for the scenarios and the metrics.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+# Before numpy loads, here and (through the environment) in every spawned worker: the grid is
+# parallel over episodes, so each process must use one BLAS / OpenMP thread.
+for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ[_var] = "1"
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+if __package__ in (None, ""):
+    # Run as a script: make the checkout importable (``benchmarks`` is not installed).
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import argparse  # noqa: E402
+import datetime  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+from benchmarks import report  # noqa: E402
+from benchmarks.episode import EpisodeSpec, known_agents, resolve_agent  # noqa: E402
+from benchmarks.executors import EXECUTORS, run_grid  # noqa: E402
+from benchmarks.presets import BOUND_AGENTS, PRESETS, get_preset  # noqa: E402
+from benchmarks.scenarios import SCENARIOS, get_scenario, help_text  # noqa: E402
+from rip_env.errors import InvalidOptionError  # noqa: E402
+
+DEFAULT_OUT = Path("results/benchmark")
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``"5"`` → seeds 0..4; ``"3,7,11"`` → those; ``"10-19"`` → 10..19 (inclusive)."""
+    text = text.strip()
+    try:
+        if "," in text:
+            seeds = tuple(int(s) for s in text.split(",") if s.strip())
+        elif "-" in text.lstrip("-"):
+            lo, hi = text.split("-", 1)
+            seeds = tuple(range(int(lo), int(hi) + 1))
+        else:
+            seeds = tuple(range(int(text)))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(
+            f"expected a count (5), a list (3,7,11) or a range (10-19), found {text!r}"
+        ) from e
+    if not seeds or any(s < 0 for s in seeds):
+        raise argparse.ArgumentTypeError(f"expected at least one seed >= 0, found {text!r}")
+    return seeds
+
+
+def _names(values: Sequence[str] | None) -> tuple[str, ...] | None:
+    if values is None:
+        return None
+    return tuple(n.strip() for v in values for n in v.split(",") if n.strip())
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command-line interface (``--help`` lists the presets and the scenarios)."""
+    presets = "\n".join(
+        f"  {p.name:<8} {len(p.scenarios)} scenarios × {len(p.seeds)} seeds × {p.duration:g} s"
+        for p in PRESETS.values()
+    )
+    parser = argparse.ArgumentParser(
+        prog="benchmarks/run.py",
+        description="Benchmark the agents of rip_env on RotaryPendulumExtensible-v0.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=(
+            f"presets:\n{presets}\n\nscenarios:\n{help_text()}\n\n"
+            f"agents: {', '.join(known_agents())}\n"
+            "  (oracle-lqr knows the true σ: an upper bound; reference-lqr is the benchmark's\n"
+            "  own nominal LQR for tests, not in any preset)\n\n"
+            "An agent whose module is not importable or that cannot be built is skipped with a\n"
+            "one-line note. See docs/benchmarks.md for the metrics."
+        ),
+    )
+    parser.add_argument("--preset", default="default", choices=list(PRESETS),
+                        help="grid to run (default: %(default)s)")
+    parser.add_argument("--agents", nargs="+", metavar="NAME",
+                        help="agents to compare, comma- or space-separated (default: the preset's)")
+    parser.add_argument("--scenarios", nargs="+", metavar="NAME",
+                        help="scenarios to run, comma- or space-separated (default: the preset's)")
+    parser.add_argument("--seeds", type=parse_seeds, metavar="N|LIST|RANGE",
+                        help="seeds: a count (10 → 0..9), a list (3,7) or a range (10-19)")
+    parser.add_argument("--duration", type=float, metavar="SECONDS",
+                        help="episode horizon [s] (default: the preset's)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help="output folder (default: %(default)s)")
+    parser.add_argument("--executor", default="local", choices=list(EXECUTORS),
+                        help="local processes (default) or a Ray cluster")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="local processes, or CPUs of a local Ray (default: %(default)s)")
+    parser.add_argument("--ray-address", default=None,
+                        help="Ray cluster address (default: start a local ray.init())")
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def make_specs(
+    agents: Sequence[Any], scenarios: Sequence[str], seeds: Sequence[int], duration: float,
+    record_period: float,
+) -> list[EpisodeSpec]:
+    """The grid, scenario-major; the first seed of every cell records its trajectory."""
+    specs = []
+    for scenario in scenarios:
+        for agent in agents:
+            for seed in seeds:
+                specs.append(
+                    EpisodeSpec(len(specs), agent, scenario, seed, duration,
+                                record=seed == seeds[0], record_period=record_period)
+                )
+    return specs
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark; returns the exit status (0, or 2 when nothing could run)."""
+    args = build_parser().parse_args(argv)
+    started = time.perf_counter()
+    preset = get_preset(args.preset).with_overrides(
+        agents=_names(args.agents), scenarios=_names(args.scenarios), seeds=args.seeds,
+        duration=args.duration,
+    )
+    for s in preset.scenarios:
+        get_scenario(s)
+    unknown = [a for a in preset.agents if a not in known_agents()]
+    if unknown:
+        raise InvalidOptionError(f"--agents: expected names from {known_agents()}, found {unknown}")
+    if not preset.duration > 0:
+        raise InvalidOptionError(f"--duration: expected > 0 s, found {preset.duration!r}")
+
+    notes: list[str] = []
+    agent_specs = []
+    for name in preset.agents:
+        spec, note = resolve_agent(name)
+        if spec is None:
+            notes.append(str(note))
+            print(f"note: {note}", flush=True)
+        else:
+            agent_specs.append(spec)
+    if not agent_specs:
+        print("error: no agent could be built; nothing to run", file=sys.stderr)
+        return 2
+
+    specs = make_specs(agent_specs, preset.scenarios, preset.seeds, preset.duration,
+                       preset.record_period)
+    print(
+        f"{len(agent_specs)} agents × {len(preset.scenarios)} scenarios × {len(preset.seeds)} "
+        f"seeds × {preset.duration:g} s = {len(specs)} episodes on {args.executor} "
+        f"({args.workers} workers)",
+        flush=True,
+    )
+    grid_start = time.perf_counter()
+    results = run_grid(specs, args.executor, args.workers, args.ray_address, progress=not args.quiet)
+    grid_seconds = time.perf_counter() - grid_start
+    for r in results:
+        if r.error:
+            notes.append(f"{r.spec.agent.name} / {r.spec.scenario} / seed {r.spec.seed}: {r.error}")
+
+    rows = report.summarize(results)
+    header = (
+        f"## Benchmark: preset {preset.name}, {len(preset.seeds)} seeds × {preset.duration:g} s "
+        f"per episode\n\nCommand: `python benchmarks/run.py"
+        + (f" {' '.join(argv)}" if argv else (" " + " ".join(sys.argv[1:]) if sys.argv[1:] else ""))
+        + "`"
+    )
+    descriptions = {name: SCENARIOS[name].description for name in preset.scenarios}
+    text = report.markdown_report(rows, descriptions, BOUND_AGENTS, header, notes)
+
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(text)
+    report.write_csv(out / "summary.csv", rows)
+    report.write_csv(out / "episodes.csv", report.episode_rows(results))
+    figures: list[Path] = []
+    if not args.no_plots:
+        from benchmarks import plots
+
+        for scenario in preset.scenarios:
+            rep = [r for r in results if r.spec.scenario == scenario and r.trajectory is not None]
+            title = f"{scenario}: {SCENARIOS[scenario].description} (seed {preset.seeds[0]})"
+            figures.append(plots.timeseries_figure(rep, title, out / f"timeseries_{scenario}.png",
+                                                   BOUND_AGENTS))
+        figures.append(plots.metrics_figure(rows, out / "metrics.png", BOUND_AGENTS))
+    total_seconds = time.perf_counter() - started
+    report.write_json(
+        out / "results.json",
+        {
+            "preset": preset,
+            "agents": agent_specs,
+            "executor": args.executor,
+            "workers": args.workers,
+            "notes": notes,
+            "grid_seconds": grid_seconds,
+            "total_seconds": total_seconds,
+            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "python": platform.python_version(),
+            "summary": rows,
+            "episodes": report.episode_rows(results),
+        },
+    )
+    print()
+    print(text)
+    print(f"wrote {out}/table.md, summary.csv, episodes.csv, results.json"
+          + (f" and {len(figures)} figures" if figures else ""))
+    print(f"{len(specs)} episodes in {grid_seconds:.1f} s ({total_seconds:.1f} s in all)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+"""Benchmark scenarios: what the extension does and what the sensors are like in an episode.
+
+Every scenario is a balance task starting near upright (θ1, θ2, θ̇1, θ̇2 ~ U(±0.05)) with the
+default realistic sensors (4096-count encoders, 0.02 A current noise, 0.01 A offset) unless
+it says otherwise. The extension follows its target through the drive's limits (0.2 m/s,
+1 m/s²), so a "step" takes about 2.7 s to travel 0.5 m. The lengths are chosen against the
+nominal fixed gain (LQR at d = 0, Q = diag(1, 1, 100, 1), r = 1), whose slowest closed-loop
+pole pair has damping ζ = 0.17 at d = 0.40 m, 0.10 at 0.45 m, 0.035 at 0.50 m, and turns
+unstable at ≈ 0.53 m (linear model, continuous time; sampling, filters and sensor delay make
+it worse).
+
+==============  ============================================================================
+name            what happens (default 20 s episodes)
+==============  ============================================================================
+nominal         constant d = 0 m: the nominal length every LQR is designed for
+long            constant d = 0.50 m from the start: the nominal gain is barely damped there
+                (ζ ≈ 0.035); an adaptive agent starts with the wrong model
+ramp            slow ramp d = 0 → 0.56 m from t = 2 s over 12 s (0.047 m/s), then held:
+                crosses the nominal gain's stability limit while balanced
+step            fast step of the target 0 → 0.50 m at t = 5 s (the drive moves at its limit)
+periodic        sinusoid d = 0.30 ± 0.25 m, period 10 s: the length never settles
+random-steps    four targets drawn U(0, 0.55) m at t = 4, 8, 12, 16 s (drawn from the
+                episode's seed)
+sensor-stress   1024-count encoders, 0.10 A current noise, 0.05 A offset, one-sample
+                measurement delay, and a step 0 → 0.40 m at t = 5 s
+unstable-long   (full preset only) constant d = 0.58 m: the nominal gain is unstable, so an
+                agent that starts from it must identify faster than the pendulum falls
+==============  ============================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from rip_env.errors import InvalidOptionError
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One benchmark condition: reset options for ``RotaryPendulumExtensible-v0``.
+
+    ``extension`` is the env's ``extension`` reset option (a profile mapping, metres and
+    seconds; ``rip_env.extension``); ``sensors`` holds ``SensorParams`` field overrides.
+    """
+
+    name: str
+    description: str
+    extension: Mapping[str, Any]
+    sensors: Mapping[str, Any] = field(default_factory=dict)
+
+    def reset_options(self) -> dict[str, Any]:
+        """The ``options`` mapping for ``env.reset``."""
+        options: dict[str, Any] = {"extension": dict(self.extension)}
+        if self.sensors:
+            options["sensors"] = dict(self.sensors)
+        return options
+
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s
+    for s in (
+        Scenario(
+            "nominal",
+            "constant d = 0 m (the design length of every fixed gain)",
+            {"profile": "constant", "value": 0.0},
+        ),
+        Scenario(
+            "long",
+            "constant d = 0.50 m from the start (nominal gain damping ≈ 0.035)",
+            {"profile": "constant", "value": 0.50},
+        ),
+        Scenario(
+            "ramp",
+            "slow ramp d = 0 → 0.56 m from t = 2 s over 12 s, then held",
+            {"profile": "ramp", "start": 0.0, "end": 0.56, "t0": 2.0, "duration": 12.0},
+        ),
+        Scenario(
+            "step",
+            "fast step 0 → 0.50 m at t = 5 s (drive at its 0.2 m/s limit)",
+            {"profile": "step", "start": 0.0, "end": 0.50, "at": 5.0},
+        ),
+        Scenario(
+            "periodic",
+            "sinusoid d = 0.30 ± 0.25 m, period 10 s",
+            {"profile": "sinusoid", "mean": 0.30, "amplitude": 0.25, "period": 10.0},
+        ),
+        Scenario(
+            "random-steps",
+            "4 targets ~ U(0, 0.55) m at t = 4, 8, 12, 16 s (seeded)",
+            {"profile": "random_steps", "low": 0.0, "high": 0.55, "interval": 4.0, "count": 4,
+             "start": 0.0},
+        ),
+        Scenario(
+            "sensor-stress",
+            "1024-count encoders, 0.10 A noise, 0.05 A offset, 1-sample delay; step 0 → 0.40 m at 5 s",
+            {"profile": "step", "start": 0.0, "end": 0.40, "at": 5.0},
+            {
+                "arm_counts_per_rev": 1024,
+                "pendulum_counts_per_rev": 1024,
+                "current_noise_std": 0.10,
+                "current_offset": 0.05,
+                "delay_samples": 1,
+            },
+        ),
+        Scenario(
+            "unstable-long",
+            "constant d = 0.58 m from the start (nominal gain unstable)",
+            {"profile": "constant", "value": 0.58},
+        ),
+    )
+}
+"""Every scenario by name, in the order the tables list them."""
+
+
+def get_scenario(name: str) -> Scenario:
+    """The scenario called ``name``; raises ``InvalidOptionError`` for an unknown one."""
+    if name not in SCENARIOS:
+        raise InvalidOptionError(f"scenario: expected one of {list(SCENARIOS)}, found {name!r}")
+    return SCENARIOS[name]
+
+
+def help_text() -> str:
+    """One line per scenario, for ``--help``."""
+    width = max(len(n) for n in SCENARIOS)
+    return "\n".join(f"  {s.name:<{width}}  {s.description}" for s in SCENARIOS.values())
