@@ -15,7 +15,7 @@ from rip_env.backends.base import Backend, Measurement
 from rip_env.errors import InvalidActionError, InvalidOptionError, InvalidParameterError
 from rip_env.extension import ExtensionProfile, constant, parse_extension
 from rip_env.params import PlantParams, SensorParams, sigma
-from rip_env.sensors import wrap_angle
+from rip_env.task import evaluate, task_config, write_observation
 
 OBS_MODES = ("state", "sensors")
 TASKS = ("balance", "hanging")
@@ -367,19 +367,39 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         return self._obs.copy(), self._info(m, self._profile.target(0.0))
 
     # ------------------------------------------------------------------ step
+    # Cached per episode: the task configuration (it holds the episode's arm travel) and σ at
+    # the last true extension, which stays constant between extension moves.
+    _task_cfg_for: PlantParams | None = None
+    _task_cfg: NDArray[np.float64] = np.zeros(0)
+    _sigma_for: PlantParams | None = None
+    _sigma_d: float = math.nan
+    _sigma: NDArray[np.float64] = np.zeros(0)
+
+    def _task(self) -> NDArray[np.float64]:
+        """The ``rip_env.task`` configuration vector of this episode."""
+        if self._task_cfg_for is not self._episode_params:
+            self._task_cfg = task_config(
+                self.control_dt, self.reward_weights, self.theta2_limit,
+                self._episode_params.arm_travel, self.task == "balance", self.obs_mode == "state",
+            )
+            self._task_cfg_for = self._episode_params
+        return self._task_cfg
+
     def _fill_obs(self, m: Measurement, w1: float, w2: float) -> None:
-        o = self._obs
-        if self.obs_mode == "state":
-            o[0], o[1], o[2], o[3], o[4], o[5] = m.theta1, w1, m.theta2, w2, m.extension, m.current
-        else:
-            o[0], o[1], o[2], o[3] = m.theta1, m.theta2, m.current, m.extension
+        write_observation(
+            self._task(), m.theta1, w1, m.theta2, w2, m.current, m.extension, self._obs
+        )
 
     def _info(self, m: Measurement, target: float) -> dict[str, Any]:
         info: dict[str, Any] = {"time": m.time, "extension_target": target}
         truth = self._backend.truth()
         if truth is not None:
-            info["sigma"] = sigma(self._episode_params, truth.extension)
-            info["extension"] = truth.extension
+            d = truth.extension
+            if d != self._sigma_d or self._sigma_for is not self._episode_params:
+                self._sigma = sigma(self._episode_params, d)
+                self._sigma_d, self._sigma_for = d, self._episode_params
+            info["sigma"] = self._sigma.copy()
+            info["extension"] = d
             info["extension_rate"] = truth.extension_rate
             info["state"] = truth.state
             info["current"] = truth.current
@@ -389,6 +409,12 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
 
     @staticmethod
     def _command(action: Any) -> float:
+        # Fast path for what agents send (a float array of shape (1,)); everything else takes
+        # the general checks below, which give the same value or the same error.
+        if type(action) is np.ndarray and action.shape == (1,) and action.dtype.kind == "f":
+            u = float(action[0])
+            if math.isfinite(u):
+                return u
         try:
             a = np.asarray(action)
         except (TypeError, ValueError) as e:
@@ -408,28 +434,22 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
     def step(
         self, action: NDArray[np.float32]
     ) -> tuple[NDArray[np.float32], SupportsFloat, bool, bool, dict[str, Any]]:
-        if self._last is None:
+        prev = self._last
+        if prev is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         u_cmd = self._command(action)
         i_max = self._episode_params.current_max
         u = min(max(u_cmd, -i_max), i_max)
-        prev = self._last
         target = self._profile.target(prev.time)
         m = self._backend.step(u, target)
-        dt = self.control_dt
-        w1 = (m.theta1 - prev.theta1) / dt
-        w2 = wrap_angle(m.theta2 - prev.theta2) / dt
+        # Observation (backward differences), reward and termination: rip_env.task, shared
+        # with the vector env and every backend.
+        reward, terminated = evaluate(
+            self._task(), prev.theta1, prev.theta2, m.theta1, m.theta2, m.current,
+            m.extension, u, self._obs,
+        )
         self._last = m
         self._u = u
-        self._fill_obs(m, w1, w2)
-
-        th2_dev = m.theta2 if self.task == "balance" else wrap_angle(m.theta2 - math.pi)
-        wq1, wq2, wi = self.reward_weights
-        cost = wq1 * m.theta1 * m.theta1 + wq2 * th2_dev * th2_dev + wi * u * u
-        reward = dt * (2.0 - min(cost, 1.0))
-        terminated = bool(abs(m.theta1) > self._episode_params.arm_travel or (
-            self.task == "balance" and abs(m.theta2) > self.theta2_limit
-        ))
         if self.render_mode == "human":
             self.render()
         return self._obs.copy(), reward, terminated, False, self._info(m, target)

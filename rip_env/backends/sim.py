@@ -1,17 +1,29 @@
-"""The simulated backend: the nonlinear plant of ``rip_env.dynamics`` behind the sensor model."""
+"""The simulated backend: the nonlinear plant of ``rip_env.dynamics`` behind the sensor model.
+
+Each control period is one call of the fused kernel ``rip_env.core.sim_step`` (plant, then
+sensors), the kernel the vector env runs for each of its envs. Without JIT
+(``NUMBA_DISABLE_JIT=1``) the results are the same, only slower.
+
+Sensor noise is drawn from the env's generator in blocks of ``NOISE_BLOCK`` standard normals
+(one block at reset, the next when a block is used up), which keeps the per-step cost low
+and makes the random stream of an episode depend only on the seed and the step count.
+"""
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from rip_env.backends.base import Measurement, Truth
-from rip_env.dynamics import advance
+from rip_env.core import sim_step
 from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import measure, sensor_coefficients
 
-_NOISE_BLOCK = 4096
+NOISE_BLOCK = 4096
+"""Standard-normal draws taken from the generator at a time."""
 
 
 def substeps(control_dt: float, physics_dt: float) -> int:
@@ -26,6 +38,39 @@ def substeps(control_dt: float, physics_dt: float) -> int:
             f"found control_dt={control_dt} s ({control_dt / physics_dt:.6g} physics steps)"
         )
     return int(n)
+
+
+class SimState(NamedTuple):
+    """References to the arrays and values that make up a ``SimBackend``'s state.
+
+    The vector env resets each of its envs through a single env and copies this state into
+    its batch arrays (layout in ``rip_env.core``); the arrays are the backend's own, not copies.
+    """
+
+    c: NDArray[np.float64]
+    """Plant coefficients (``rip_env.params.kernel_coefficients``), shape (16,)."""
+    sc: NDArray[np.float64]
+    """Sensor coefficients (``rip_env.sensors.sensor_coefficients``), shape (6,)."""
+    x: NDArray[np.float64]
+    """True state [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s]."""
+    ext: NDArray[np.float64]
+    """True extension [d m, ḋ m/s, d̈ m/s²]."""
+    current: float
+    """True motor current [A]."""
+    steps: int
+    """Control periods since reset."""
+    noise: NDArray[np.float64]
+    """The current block of standard-normal draws, shape (NOISE_BLOCK,)."""
+    noise_index: int
+    """Next unused entry of ``noise``."""
+    out: NDArray[np.float64]
+    """Newest sensor sample [θ1 rad, θ2 rad, i A, d m]."""
+    held: NDArray[np.float64]
+    """Previous sensor sample (reported instead of ``out`` when ``delay``)."""
+    delay: bool
+    """Whether measurements reach the host one control period late."""
+    rng: np.random.Generator
+    """The generator the noise blocks come from (the env's)."""
 
 
 class SimBackend:
@@ -45,6 +90,7 @@ class SimBackend:
         self.sensors = sensors
         self._c = kernel_coefficients(params)
         self._sc = sensor_coefficients(sensors)
+        self._delay = bool(sensors.delay_samples)
         self._x = np.zeros(4)
         self._ext = np.zeros(3)
         self._current = 0.0
@@ -69,6 +115,7 @@ class SimBackend:
         if sensors is not None:
             self.sensors = sensors
             self._sc = sensor_coefficients(sensors)
+            self._delay = bool(sensors.delay_samples)
         if not 0.0 <= extension <= self.params.stroke:
             raise InvalidOptionError(
                 f"initial extension: expected a value in [0, {self.params.stroke}] m, found {extension!r}"
@@ -79,38 +126,46 @@ class SimBackend:
         self._current = 0.0
         self._steps = 0
         self._refill()
-        measure(self._sc, self._x, self._current, self._ext[0], self._draw(), self._out)
+        measure(self._sc, self._x, self._current, self._ext[0], float(self._noise[0]), self._out)
+        self._k = 1
         self._prev[:] = self._out
-        return self._measurement()
+        o = self._out
+        return Measurement(0.0, float(o[0]), float(o[1]), float(o[2]), float(o[3]), 0)
 
     def _refill(self) -> None:
-        self._noise = self._rng.standard_normal(_NOISE_BLOCK)
+        self._noise = self._rng.standard_normal(NOISE_BLOCK)
         self._k = 0
 
-    def _draw(self) -> float:
-        if self._k == _NOISE_BLOCK:
-            self._refill()
-        v = self._noise[self._k]
-        self._k += 1
-        return float(v)
-
-    def _measurement(self) -> Measurement:
-        o = self._prev if self.sensors.delay_samples else self._out
-        return Measurement(self._steps * self.control_dt, o[0], o[1], o[2], o[3], 0)
-
     def step(self, current_command: float, extension_target: float) -> Measurement:
-        self._current = advance(
-            self._c, self._x, self._ext, self._current, current_command, extension_target,
-            self.physics_dt, self.n_sub,
+        if self._k == NOISE_BLOCK:
+            self._refill()
+        self._current, th1, th2, i, d = sim_step(
+            self._c, self._sc, self._x, self._ext, self._current, current_command,
+            extension_target, self.physics_dt, self.n_sub, self._noise, self._k, self._out,
+            self._prev, self._delay,
         )
+        self._k += 1
         self._steps += 1
-        if self.sensors.delay_samples:
-            self._prev[:] = self._out
-        measure(self._sc, self._x, self._current, self._ext[0], self._draw(), self._out)
-        return self._measurement()
+        return Measurement(self._steps * self.control_dt, th1, th2, i, d, 0)
 
     def truth(self) -> Truth:
-        return Truth(self._x.copy(), float(self._ext[0]), float(self._ext[1]), float(self._current))
+        return Truth(self._x.copy(), float(self._ext[0]), float(self._ext[1]), self._current)
+
+    def state(self) -> SimState:
+        """The backend's state arrays and values (see ``SimState``), by reference."""
+        return SimState(
+            self._c, self._sc, self._x, self._ext, self._current, self._steps, self._noise,
+            self._k, self._out, self._prev, self._delay, self._rng,
+        )
+
+    def adopt_noise(self, block: NDArray[np.float64]) -> None:
+        """Use ``block`` (equal values, e.g. a vector env's row) as the current noise block, so
+        that one copy of it exists."""
+        if block.shape != self._noise.shape:
+            raise ValueError(
+                f"noise block: expected shape {self._noise.shape}, found {block.shape}"
+            )
+        self._noise = block
 
     def close(self) -> None:
         return None

@@ -1,0 +1,142 @@
+"""The balance task over measurements: observation, reward and termination, written once.
+
+The single env (any backend, simulated or hardware), the vector env and the device emulator
+turn measurements into (observation, reward, terminated) with the compiled kernels of this
+module, so the task logic exists in one place. The kernels work on plain floats and on a small
+float64 configuration vector ``cfg`` (layout below, built by ``task_config``); they are numba
+``njit(cache=True)`` functions. With ``NUMBA_DISABLE_JIT=1`` the same code runs as Python with
+the same results (slower); ``kernel.py_func`` is that uncompiled reference path.
+
+A measurement is ``(θ1 rad, θ2 rad wrapped, i A, d m)`` as ``rip_env.backends.base.Measurement``
+reports it. The observation, reward and termination follow the env's class docstring:
+
+    θ̇1 ≈ (θ1 − θ1_prev) / control_dt,   θ̇2 ≈ wrap(θ2 − θ2_prev) / control_dt
+    cost   = w1·θ1² + w2·Δθ2² + wi·u²,   Δθ2 = θ2 (balance) or wrap(θ2 − π) (hanging)
+    reward = control_dt · (2 − min(cost, 1))
+    terminated = |θ1| > arm_travel  or  (balance and |θ2| > theta2_limit)
+
+``cfg`` layout (indices ``T_*``):
+[control_dt s, w1, w2, wi, theta2_limit rad, arm_travel rad, balance (1.0/0.0),
+state observation (1.0: 6-vector "state" mode, 0.0: 4-vector "sensors" mode)].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from rip_env.sensors import wrap_angle
+
+T_DT, T_W1, T_W2, T_WI, T_THETA2_LIMIT, T_ARM_TRAVEL, T_BALANCE, T_STATE_OBS = range(8)
+N_TASK_COEFFS = 8
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+def task_config(
+    control_dt: float,
+    reward_weights: tuple[float, float, float],
+    theta2_limit: float,
+    arm_travel: float,
+    balance: bool,
+    state_obs: bool,
+) -> NDArray[np.float64]:
+    """The ``cfg`` vector of the kernels (layout in the module docstring), shape (8,).
+
+    Parameters
+    ----------
+    control_dt
+        Sample period [s] of the backward differences and of the reward scaling.
+    reward_weights
+        (w1 [1/rad²], w2 [1/rad²], wi [1/A²]).
+    theta2_limit, arm_travel
+        Termination bounds on |θ2| and |θ1| [rad].
+    balance
+        ``True`` for the balance task (θ2 = 0 target, |θ2| terminates), ``False`` for hanging.
+    state_obs
+        ``True`` for the 6-vector "state" observation, ``False`` for the 4-vector "sensors" one.
+    """
+    cfg = np.empty(N_TASK_COEFFS)
+    cfg[T_DT] = control_dt
+    cfg[T_W1], cfg[T_W2], cfg[T_WI] = reward_weights
+    cfg[T_THETA2_LIMIT] = theta2_limit
+    cfg[T_ARM_TRAVEL] = arm_travel
+    cfg[T_BALANCE] = 1.0 if balance else 0.0
+    cfg[T_STATE_OBS] = 1.0 if state_obs else 0.0
+    return cfg
+
+
+@_jit
+def write_observation(
+    cfg: NDArray[np.float64],
+    theta1: float,
+    rate1: float,
+    theta2: float,
+    rate2: float,
+    current: float,
+    extension: float,
+    obs: NDArray[np.float32],
+) -> None:
+    """Write the observation into ``obs`` (length 6 or 4, float32).
+
+    "state": [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s, d m, i A]; "sensors": [θ1, θ2, i, d].
+    """
+    if cfg[T_STATE_OBS] != 0.0:
+        obs[0] = theta1
+        obs[1] = rate1
+        obs[2] = theta2
+        obs[3] = rate2
+        obs[4] = extension
+        obs[5] = current
+    else:
+        obs[0] = theta1
+        obs[1] = theta2
+        obs[2] = current
+        obs[3] = extension
+
+
+@_jit
+def reward(cfg: NDArray[np.float64], theta1: float, theta2: float, u: float) -> float:
+    """Per-step reward from the measured angles θ1, θ2 [rad] and the applied command u [A]."""
+    if cfg[T_BALANCE] != 0.0:
+        dev = theta2
+    else:
+        dev = wrap_angle(theta2 - math.pi)
+    cost = cfg[T_W1] * theta1 * theta1 + cfg[T_W2] * dev * dev + cfg[T_WI] * u * u
+    return cfg[T_DT] * (2.0 - min(cost, 1.0))
+
+
+@_jit
+def terminated(cfg: NDArray[np.float64], theta1: float, theta2: float) -> bool:
+    """Whether the measured angles θ1, θ2 [rad] end the episode."""
+    if abs(theta1) > cfg[T_ARM_TRAVEL]:
+        return True
+    return cfg[T_BALANCE] != 0.0 and abs(theta2) > cfg[T_THETA2_LIMIT]
+
+
+@_jit
+def evaluate(
+    cfg: NDArray[np.float64],
+    prev_theta1: float,
+    prev_theta2: float,
+    theta1: float,
+    theta2: float,
+    current: float,
+    extension: float,
+    u: float,
+    obs: NDArray[np.float32],
+) -> tuple[float, bool]:
+    """One task step: write the observation into ``obs`` and return (reward, terminated).
+
+    ``prev_*`` are the angles [rad] of the previous measurement (one ``control_dt`` earlier),
+    ``theta1, theta2, current, extension`` the new measurement [rad, rad, A, m] and ``u`` the
+    applied (saturated) command [A].
+    """
+    dt = cfg[T_DT]
+    rate1 = (theta1 - prev_theta1) / dt
+    rate2 = wrap_angle(theta2 - prev_theta2) / dt
+    write_observation(cfg, theta1, rate1, theta2, rate2, current, extension, obs)
+    return reward(cfg, theta1, theta2, u), terminated(cfg, theta1, theta2)

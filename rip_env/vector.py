@@ -1,0 +1,390 @@
+"""``RotaryPendulumExtensible-v0`` as a vector env: N simulated plants stepped by one kernel.
+
+``gym.make_vec("RotaryPendulumExtensible-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+builds ``RotaryPendulumExtensibleVectorEnv``. Env k of a vector env behaves exactly like a
+single env (``gym.make("RotaryPendulumExtensible-v0")``, same arguments) reset with seed s + k
+and driven by the same actions, including its autoresets: same observations, rewards,
+terminations, truncations and info values (``sigma`` to rounding, see below).
+
+How: every reset goes through a private single env per slot (``RotaryPendulumExtensibleEnv``),
+so options, randomization, seeding and the generator's draws are the single env's own code;
+the slot's simulator state is then copied into batch arrays (layout in ``rip_env.core``) and
+every step is one call of ``rip_env.core.batch_step``, which runs, per env, the extension
+profile, the plant and sensor kernels and the task kernel that the single env runs through
+its backend. Physics and task logic exist once.
+
+Autoreset follows Gymnasium's ``AutoresetMode.NEXT_STEP`` (as ``CartPoleVectorEnv``): the step
+after an env terminates or truncates resets it, ignores its action and returns its reset
+observation with reward 0, ``terminated = truncated = False`` and its reset info.
+
+From about ``PARALLEL_MIN_ENVS`` envs the env loop runs on numba's threads
+(``NUMBA_NUM_THREADS``, default all cores; set it to 1 for one thread): the envs are
+independent, so results do not depend on the thread count. Without JIT
+(``NUMBA_DISABLE_JIT=1``) the results are the same, much slower.
+
+Memory: each env keeps its block of ``rip_env.backends.sim.NOISE_BLOCK`` noise draws
+(32 KiB), i.e. 32 MiB per 1024 envs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, cast
+
+import numba
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from rip_env import MAX_EPISODE_STEPS
+from rip_env.backends.base import Measurement
+from rip_env.backends.sim import NOISE_BLOCK, SimBackend
+from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
+from rip_env.env import RotaryPendulumExtensibleEnv
+from rip_env.errors import InvalidActionError, InvalidOptionError
+from rip_env.params import PlantParams, SensorParams
+from rip_env.task import N_TASK_COEFFS
+
+PARALLEL_MIN_ENVS = 256
+"""From this many envs the step kernel runs multi-threaded (below it, thread start-up costs
+more than it saves)."""
+
+_PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
+
+# Columns of the per-step info array (rip_env.core.env_step) and the info key of each.
+_INFO_COLUMNS: tuple[tuple[str, slice | int], ...] = (
+    ("time", 0),
+    ("extension_target", 1),
+    ("sigma", slice(2, 8)),
+    ("extension", 8),
+    ("extension_rate", 9),
+    ("state", slice(10, 14)),
+    ("current", 14),
+)
+
+
+class RotaryPendulumExtensibleVectorEnv(VectorEnv):
+    """N independent simulated rotary pendulums with extensible links, stepped together.
+
+    Parameters
+    ----------
+    num_envs
+        N, the number of envs (>= 1).
+    task, obs_mode, sensors, params, control_dt, physics_dt, theta2_limit, reward_weights, init_noise
+        As for ``RotaryPendulumExtensibleEnv`` (its class docstring is the manual), shared by
+        all envs.
+    extension
+        The default extension profile: one spec (a number [m] or a profile mapping,
+        ``rip_env.extension``) for all envs, or a list of N specs, one per env.
+    max_episode_steps
+        Truncation after this many steps of an episode (``gym.make_vec`` passes the registered
+        20000); ``None`` never truncates.
+    render_mode
+        Only ``None``: render a single env instead.
+
+    Spaces: ``single_action_space`` ``Box(-i_max, i_max, (1,))`` and ``action_space`` its batch
+    (N, 1); observations (N, 6) or (N, 4) float32 in the single env's layout. Rewards are
+    float64 (N,), terminations and truncations bool (N,).
+
+    ``reset(seed=..., options=...)``: ``seed`` an int s (env k gets s + k), a list of N ints or
+    None; ``options`` the single env's options, each either for all envs or per env:
+    ``extension``, ``params``, ``randomize``, ``sensors`` as a list of N values, ``state`` as an
+    (N, 4) array. Info is a dict of arrays with the single env's keys (``time`` (N,),
+    ``extension_target`` (N,), ``sigma`` (N, 6), ``extension`` (N,), ``extension_rate`` (N,),
+    ``state`` (N, 4), ``current`` (N,)), each with its ``_key`` mask (all True), as
+    ``SyncVectorEnv`` builds them. ``sigma`` comes from the kernels' σ(d) polynomials and equals
+    the single env's ``rip_env.params.sigma`` to a few ulp.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        task: str = "balance",
+        obs_mode: str = "state",
+        sensors: str | SensorParams = "realistic",
+        params: PlantParams | None = None,
+        control_dt: float = 1e-3,
+        physics_dt: float = 1e-3,
+        extension: Mapping[str, Any] | float | Sequence[Mapping[str, Any] | float] = 0.0,
+        theta2_limit: float = 0.5,
+        reward_weights: tuple[float, float, float] = (0.01, 1.0, 0.01),
+        init_noise: float = 0.05,
+        max_episode_steps: int | None = MAX_EPISODE_STEPS,
+        render_mode: str | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise InvalidOptionError(f"num_envs: expected an integer >= 1, found {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
+            raise InvalidOptionError(
+                f"max_episode_steps: expected None or an integer >= 1, found {max_episode_steps!r}"
+            )
+        if render_mode is not None:
+            raise InvalidOptionError(
+                f"render_mode: expected None (render a single env instead), found {render_mode!r}"
+            )
+        n = int(num_envs)
+        self.num_envs = n
+        self.render_mode = None
+        self.max_episode_steps = max_episode_steps
+        extensions = self._per_env("extension", extension)
+        self._envs = [
+            RotaryPendulumExtensibleEnv(
+                task=task, obs_mode=obs_mode, sensors=sensors, params=params,
+                control_dt=control_dt, physics_dt=physics_dt, extension=extensions[k],
+                theta2_limit=theta2_limit, reward_weights=reward_weights, init_noise=init_noise,
+            )
+            for k in range(n)
+        ]
+        first = self._envs[0]
+        backend = first._backend
+        if not isinstance(backend, SimBackend):  # pragma: no cover - the sim backend is built above
+            raise InvalidOptionError("the vector env simulates; found a non-simulated backend")
+        self.control_dt = first.control_dt
+        self._h = backend.physics_dt
+        self._n_sub = backend.n_sub
+        self._max_steps = 0 if max_episode_steps is None else int(max_episode_steps)
+
+        self.single_action_space = first.action_space
+        self.action_space = batch_space(self.single_action_space, n)
+        self.single_observation_space = first.observation_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self._obs_dim = int(self.single_observation_space.shape[0])
+
+        st = backend.state()
+        self._c = np.zeros((n, st.c.shape[0]))
+        self._sc = np.zeros((n, st.sc.shape[0]))
+        self._x = np.zeros((n, 4))
+        self._ext = np.zeros((n, 3))
+        self._current = np.zeros(n)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._noise = np.zeros((n, NOISE_BLOCK))
+        self._noise_index = np.zeros(n, dtype=np.int64)
+        self._out = np.zeros((n, 4))
+        self._held = np.zeros((n, 4))
+        self._delay = np.zeros(n, dtype=np.bool_)
+        self._times = np.zeros((n, 1))
+        self._values = np.zeros((n, 1))
+        self._n_points = np.ones(n, dtype=np.int64)
+        self._wave = np.zeros((n, 3))
+        self._wave[:, 1] = 1.0
+        self._cfg = np.zeros((n, N_TASK_COEFFS))
+        self._last = np.zeros((n, 4))
+        self._rngs: list[np.random.Generator] = [env.np_random for env in self._envs]
+        self._active = np.ones(n, dtype=np.bool_)
+        self._prev_done = np.zeros(n, dtype=np.bool_)
+        self._n_done = 0
+        self._n_refill = 0
+        self._needs_reset = True
+        self._mask = np.ones(n, dtype=np.bool_)
+        self._mask.flags.writeable = False
+        self._kernel = (
+            batch_step_parallel
+            if n >= PARALLEL_MIN_ENVS and numba.config.NUMBA_NUM_THREADS > 1
+            else batch_step
+        )
+
+    # ------------------------------------------------------------------ options
+    def _per_env(self, key: str, value: Any) -> list[Any]:
+        """``value`` for each env: a list or tuple (or 1-D array) of N values is per env."""
+        per_env = isinstance(value, (list, tuple)) or (
+            isinstance(value, np.ndarray) and value.ndim == 1
+        )
+        if not per_env:
+            return [value] * self.num_envs
+        if len(value) != self.num_envs:
+            raise InvalidOptionError(
+                f"{key}: expected one value for all envs or a list of {self.num_envs}, "
+                f"found a list of {len(value)}"
+            )
+        return list(value)
+
+    def _split_options(self, options: Mapping[str, Any] | None) -> list[dict[str, Any] | None]:
+        n = self.num_envs
+        if options is None:
+            return [None] * n
+        if not isinstance(options, Mapping):
+            raise InvalidOptionError(f"options: expected a mapping, found {options!r}")
+        per: list[dict[str, Any]] = [{} for _ in range(n)]
+        for key, value in options.items():
+            if key in _PER_ENV_OPTIONS:
+                values = self._per_env(f"options[{key!r}]", value)
+            elif key == "state" and np.ndim(value) == 2:
+                rows = np.asarray(value)
+                if rows.shape[0] != n:
+                    raise InvalidOptionError(
+                        f"options['state']: expected shape (4,) or ({n}, 4), found {rows.shape}"
+                    )
+                values = list(rows)
+            else:
+                # Everything else (including unknown keys) goes to every env, whose own
+                # checks then accept or refuse it with the single env's message.
+                values = [value] * n
+            for k in range(n):
+                per[k][key] = values[k]
+        return list(per)
+
+    def _seeds(self, seed: int | Sequence[int | None] | None) -> list[int | None]:
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + k for k in range(n)]
+        if isinstance(seed, (list, tuple)) and len(seed) == n:
+            return list(seed)
+        raise InvalidOptionError(
+            f"seed: expected None, an int or a list of {n} seeds, found {seed!r}"
+        )
+
+    # ------------------------------------------------------------------ reset
+    def _reset_one(
+        self, k: int, seed: int | None, options: dict[str, Any] | None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset env k through its single env and copy the simulator state into the batch."""
+        env = self._envs[k]
+        obs, info = env.reset(seed=seed, options=options)
+        backend = cast(SimBackend, env._backend)
+        st = backend.state()
+        self._c[k] = st.c
+        self._sc[k] = st.sc
+        self._x[k] = st.x
+        self._ext[k] = st.ext
+        self._current[k] = st.current
+        self._steps[k] = st.steps
+        self._noise[k] = st.noise
+        self._noise_index[k] = st.noise_index
+        self._out[k] = st.out
+        self._held[k] = st.held
+        self._delay[k] = st.delay
+        self._rngs[k] = st.rng
+        # The batch holds the only copy of the noise block from here on.
+        backend.adopt_noise(self._noise[k])
+        profile = env._profile
+        m = profile.times.shape[0]
+        if m > self._times.shape[1]:
+            grow = m - self._times.shape[1]
+            self._times = np.pad(self._times, ((0, 0), (0, grow)))
+            self._values = np.pad(self._values, ((0, 0), (0, grow)))
+        self._times[k, :m] = profile.times
+        self._values[k, :m] = profile.values
+        self._n_points[k] = m
+        self._wave[k] = (profile.amplitude, profile.period, profile.phase)
+        self._cfg[k] = env._task()
+        last = cast(Measurement, env._last)
+        self._last[k] = (last.theta1, last.theta2, last.current, last.extension)
+        return obs, info
+
+    def _info_dict(self, info: NDArray[np.float64]) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, col in _INFO_COLUMNS:
+            out[key] = info[:, col]
+            out["_" + key] = self._mask
+        return out
+
+    @staticmethod
+    def _info_row(row: NDArray[np.float64], info: Mapping[str, Any]) -> None:
+        for key, col in _INFO_COLUMNS:
+            row[col] = info[key]
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset every env (see the class docstring for ``seed`` and ``options``)."""
+        seeds = self._seeds(seed)
+        per_env = self._split_options(options)
+        super().reset(seed=seed if isinstance(seed, int) else None)
+        obs = np.empty((self.num_envs, self._obs_dim), dtype=np.float32)
+        info = np.empty((self.num_envs, N_INFO))
+        for k in range(self.num_envs):
+            obs[k], sub_info = self._reset_one(k, seeds[k], per_env[k])
+            self._info_row(info[k], sub_info)
+        self._prev_done[:] = False
+        self._active[:] = True
+        self._n_done = 0
+        self._n_refill = 0
+        self._needs_reset = False
+        return obs, self._info_dict(info)
+
+    # ------------------------------------------------------------------ step
+    def _actions(self, actions: Any) -> NDArray[np.float64]:
+        n = self.num_envs
+        if type(actions) is np.ndarray and actions.dtype.kind == "f":
+            a = actions
+        else:
+            try:
+                a = np.asarray(actions)
+            except (TypeError, ValueError) as e:
+                raise InvalidActionError(
+                    f"actions: expected a numeric array of shape ({n}, 1), found {actions!r}"
+                ) from e
+            if a.dtype.kind not in "iuf":
+                raise InvalidActionError(
+                    f"actions: expected a real numeric array of shape ({n}, 1), found dtype {a.dtype}"
+                )
+        if a.shape != (n, 1):
+            raise InvalidActionError(f"actions: expected shape ({n}, 1), found shape {a.shape}")
+        a = np.ascontiguousarray(a, dtype=np.float64)
+        bad = first_nonfinite(a)
+        if bad >= 0:
+            raise InvalidActionError(
+                f"actions[{bad}]: expected a finite current [A], found {a[bad, 0]!r}"
+            )
+        return a
+
+    def step(
+        self, actions: NDArray[np.float32]
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        """Step every env by one control period (autoreset: class docstring).
+
+        ``actions`` has shape (N, 1): the current command [A] of each env.
+        """
+        if self._needs_reset:
+            raise InvalidOptionError("call reset() before step()")
+        a = self._actions(actions)
+        n = self.num_envs
+        resets = np.flatnonzero(self._prev_done) if self._n_done else None
+        if resets is not None:
+            self._active[resets] = False
+        if self._n_refill:
+            for k in np.flatnonzero(self._active & (self._noise_index == NOISE_BLOCK)):
+                self._noise[k] = self._rngs[k].standard_normal(NOISE_BLOCK)
+                self._noise_index[k] = 0
+        obs = np.empty((n, self._obs_dim), dtype=np.float32)
+        rew = np.empty(n)
+        term = np.empty(n, dtype=np.bool_)
+        trunc = np.empty(n, dtype=np.bool_)
+        info = np.empty((n, N_INFO))
+        self._n_done, self._n_refill = self._kernel(
+            self._active, a, self._c, self._sc, self._x, self._ext, self._current, self._steps,
+            self._noise, self._noise_index, self._out, self._held, self._delay, self._times,
+            self._values, self._n_points, self._wave, self._h, self._n_sub, self.control_dt,
+            self._max_steps, self._cfg, self._last, obs, rew, term, trunc, info,
+        )
+        if resets is not None:
+            for k in resets:
+                obs[k], sub_info = self._reset_one(int(k), None, None)
+                self._info_row(info[k], sub_info)
+            rew[resets] = 0.0
+            term[resets] = False
+            trunc[resets] = False
+            self._active[resets] = True
+        if self._n_done:
+            np.logical_or(term, trunc, out=self._prev_done)
+        elif resets is not None:
+            self._prev_done[:] = False
+        return obs, rew, term, trunc, self._info_dict(info)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self._envs:
+            env.close()
