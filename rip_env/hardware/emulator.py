@@ -1,0 +1,525 @@
+"""Device emulator: the firmware of the pendulum controller, in real time, on a pty or TCP.
+
+``python -m rip_env.hardware.emulator [--tcp PORT | --pty] [--rate HZ] [--watchdog-ms MS]
+[--test-commands] [--seed N]`` prints one line ``RIP-EMULATOR READY url=<url>`` (the url to give
+the bridge: ``socket://127.0.0.1:PORT`` or ``/dev/pts/N``) and then runs until SIGTERM or
+SIGINT. SIGUSR1 presses the e-stop button.
+
+Two layers:
+
+- ``Device``: what the firmware does, one sample at a time, with no clock and no I/O of its
+  own (so the safety rules are unit-testable sample by sample). The plant behind it is
+  ``rip_env.backends.sim.SimBackend`` (the same physics core and sensor model as the simulated
+  env), driven only through its public ``reset``/``step``.
+- ``Emulator``: the real-time loop. The device is the clock: every period it runs one sample
+  and sends its telemetry; between samples it waits in ``select`` on the link until a short
+  spin before the deadline (``time.perf_counter`` scheduling), stamping every command as it
+  arrives. It counts its own deadline misses (a sample started more than half a period late).
+
+Safety rules (``docs/protocol.md``): the current setpoint is clamped to ±current limit and the
+extension setpoint to [0, stroke]; the motor is off unless the latest command says ENABLE and no
+fault is latched; the watchdog latches WATCHDOG and cuts the motor when no valid command has
+arrived for ``watchdog_timeout`` while enabled; |θ1| beyond the arm travel latches ARM_LIMIT;
+the e-stop (commanded or the button) latches ESTOP. Latched faults clear only with a CLEAR
+command (the motor stays off until a later ENABLE). A host that disconnects (TCP) leaves the
+motor off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import os
+import select
+import signal
+import socket
+import sys
+import termios
+import time
+import tty
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from rip_env.backends.sim import SimBackend
+from rip_env.errors import InvalidOptionError
+from rip_env.hardware import protocol as P
+from rip_env.hardware.framing import StreamDecoder, encode_frame
+from rip_env.hardware.realtime import request_realtime
+from rip_env.params import PlantParams, SensorParams
+
+READY = "RIP-EMULATOR READY"
+"""Prefix of the line the emulator prints once it accepts connections."""
+
+_HANGING = np.array([0.0, 0.0, math.pi, 0.0])
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    """What the emulated firmware is configured with."""
+
+    sample_rate: float = 1000.0
+    """Samples (telemetry frames) per second [Hz]."""
+    physics_dt: float | None = None
+    """Integrator step [s]; default one sample period."""
+    watchdog_timeout: float = 0.02
+    """Motor off after this long without a valid command while enabled [s]."""
+    test_commands: bool = False
+    """Honour ``EmulatorCommand`` (placing the pendulum, reboot, e-stop button): tests only."""
+    protocol_version: tuple[int, int] = P.PROTOCOL_VERSION
+    """Version announced in HELLO (another value only to test the host's refusal)."""
+    device_id: str = "rip-emulator"
+    seed: int | None = None
+    """Seed of the sensor-noise generator."""
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.sample_rate, (int, float)) and 1.0 <= self.sample_rate <= 20_000.0):
+            raise InvalidOptionError(f"sample_rate: expected 1 to 20000 Hz, found {self.sample_rate!r}")
+        if not (isinstance(self.watchdog_timeout, (int, float)) and 0.0 < self.watchdog_timeout <= 10.0):
+            raise InvalidOptionError(
+                f"watchdog_timeout: expected a number in (0, 10] s, found {self.watchdog_timeout!r}"
+            )
+
+    @property
+    def period(self) -> float:
+        """Sample period [s]."""
+        return 1.0 / self.sample_rate
+
+
+class Device:
+    """The firmware's per-sample logic over a ``SimBackend`` plant.
+
+    Call ``handle`` for every payload received and ``tick`` once per sample; ``tick`` returns
+    the telemetry payload to send. Time inside the device is the sample count (the device is
+    the clock); ``handle`` takes the host clock only to measure response times.
+    """
+
+    def __init__(
+        self,
+        config: DeviceConfig | None = None,
+        params: PlantParams | None = None,
+        sensors: SensorParams | None = None,
+    ) -> None:
+        self.config = config or DeviceConfig()
+        self.params = params or PlantParams()
+        self.sensors = sensors or SensorParams()
+        if self.sensors.arm_counts_per_rev <= 0 or self.sensors.pendulum_counts_per_rev <= 0:
+            raise InvalidOptionError(
+                "emulator sensors: expected encoders with counts per revolution > 0, found "
+                f"{self.sensors.arm_counts_per_rev} and {self.sensors.pendulum_counts_per_rev}"
+            )
+        period = self.config.period
+        self.plant = SimBackend(self.params, self.sensors, period, self.config.physics_dt or period)
+        self._q1 = 2.0 * math.pi / self.sensors.arm_counts_per_rev
+        self._q2 = 2.0 * math.pi / self.sensors.pendulum_counts_per_rev
+        self._period_us = round(period * 1e6)
+        self._watchdog_samples = max(1, math.ceil(self.config.watchdog_timeout / period - 1e-9))
+        self._rng = np.random.default_rng(self.config.seed)
+        # One step before the clock starts loads the compiled kernels (JIT or cache), which
+        # would otherwise stall the first real-time sample by a few hundred milliseconds.
+        self.plant.reset(self._rng, _HANGING, 0.0)
+        self.plant.step(0.0, 0.0)
+        self.last = self.plant.reset(self._rng, _HANGING, 0.0)
+        self.rx_errors = 0
+        self.late_commands = 0
+        self.deadline_misses = 0
+        self.outbox: list[bytes] = []
+        """Payloads to send outside the sample cadence (HELLO)."""
+        self._boot()
+
+    # ------------------------------------------------------------------ firmware state
+    def _boot(self) -> None:
+        """Firmware state after power-up or reset; the plant keeps moving as it was."""
+        self.boot_id = int(self._rng.integers(1, 2**32))
+        self.seq = 0
+        self.latched = 0
+        self.fault = P.Fault.NONE
+        self.enabled = False
+        self.command: P.Command | None = None
+        self.command_sample = 0
+        self.held: tuple[np.ndarray, float] | None = None
+        self._answered = False
+        self._refused = False
+        self._rx_error = False
+        self._sent_at: float | None = None
+        self._response_us = 0xFFFF
+        self.outbox.append(P.pack_hello(self.hello()))
+
+    def hello(self) -> P.Hello:
+        """This device's identity and limits."""
+        caps = P.Capability.TEST_COMMANDS if self.config.test_commands else 0
+        return P.Hello(
+            P.MAGIC, self.config.protocol_version[0], self.config.protocol_version[1], int(caps),
+            self.boot_id, self.config.device_id.encode()[:16].ljust(16, b"\0"),
+            self.sensors.arm_counts_per_rev, self.sensors.pendulum_counts_per_rev,
+            self.params.current_max, self.params.arm_travel, self.params.stroke,
+            self.config.sample_rate, self.config.watchdog_timeout,
+        )
+
+    def _latch(self, flag: P.Flag, fault: P.Fault) -> None:
+        self.latched |= flag
+        if self.fault == P.Fault.NONE:
+            self.fault = fault
+        self.enabled = False
+
+    def disconnect(self) -> None:
+        """The host went away: drop its command (motor off at the next sample)."""
+        self.command = None
+        self.enabled = False
+
+    # ------------------------------------------------------------------ receive
+    def handle(self, payload: bytes, now: float) -> None:
+        """Act on one CRC-checked payload received at host-clock time ``now`` [s]."""
+        try:
+            frame = P.parse(payload)
+        except P.MalformedFrameError:
+            self._bad_frame()
+            return
+        if isinstance(frame, P.Command):
+            self._on_command(frame, now)
+        elif isinstance(frame, P.HelloRequest):
+            self.outbox.append(P.pack_hello(self.hello()))
+        elif isinstance(frame, P.EmulatorCommand):
+            self._on_emulator_command(frame)
+        else:
+            # A device-to-host frame arriving here (e.g. echoed by a misconfigured tty).
+            self._bad_frame()
+
+    def bad_bytes(self, count: int) -> None:
+        """The link layer dropped ``count`` corrupt chunks."""
+        if count:
+            self.rx_errors += count
+            self._rx_error = True
+
+    def _bad_frame(self) -> None:
+        self.rx_errors += 1
+        self._rx_error = True
+
+    def _on_command(self, c: P.Command, now: float) -> None:
+        if self.command is not None and c.seq <= self.command.seq:
+            # Duplicated or reordered on the way: the newer command already holds.
+            return
+        self.command = c
+        self.command_sample = self.seq
+        if c.answers == self.seq - 1 and self._sent_at is not None and not self._answered:
+            self._answered = True
+            self._response_us = min(0xFFFF, max(0, round((now - self._sent_at) * 1e6)))
+        if c.mode == P.Mode.ESTOP:
+            self._latch(P.Flag.ESTOP, P.Fault.ESTOP)
+        elif c.mode == P.Mode.CLEAR:
+            self.latched = 0
+            self.fault = P.Fault.NONE
+
+    def _on_emulator_command(self, t: P.EmulatorCommand) -> None:
+        if not self.config.test_commands:
+            self._bad_frame()
+            return
+        if t.op == P.EmulatorOp.PLACE:
+            ext = min(max(t.extension, 0.0), self.params.stroke)
+            self.held = (np.array(t.state, dtype=float), ext)
+        elif t.op == P.EmulatorOp.REBOOT:
+            self._boot()
+        elif t.op == P.EmulatorOp.ESTOP_BUTTON:
+            self.press_estop()
+
+    def press_estop(self) -> None:
+        """The e-stop button."""
+        self._latch(P.Flag.ESTOP, P.Fault.ESTOP)
+
+    # ------------------------------------------------------------------ one sample
+    def tick(self, late: bool = False) -> bytes:
+        """Run one sample period and return its telemetry payload.
+
+        ``late``: the real-time loop started this sample late (reported, counted).
+        """
+        flags = 0
+        c = self.command
+        if late:
+            self.deadline_misses += 1
+            flags |= P.Flag.DEADLINE_MISS
+        want = c is not None and c.mode == P.Mode.ENABLE
+        if want and self.latched:
+            self._refused = True
+            want = False
+        if want and self.seq - self.command_sample >= self._watchdog_samples:
+            self._latch(P.Flag.WATCHDOG, P.Fault.WATCHDOG)
+            want = False
+        if self.enabled and want and self.seq > 0 and not self._answered:
+            flags |= P.Flag.COMMAND_LATE
+            self.late_commands += 1
+        self.enabled = want
+        i_max, stroke = self.params.current_max, self.params.stroke
+        setpoint = 0.0
+        ext_sp = self.last.extension
+        if c is not None:
+            if self.enabled:
+                setpoint = c.current
+                if not -i_max <= setpoint <= i_max:
+                    setpoint = min(max(setpoint, -i_max), i_max)
+                    flags |= P.Flag.CURRENT_CLAMPED
+            ext_sp = c.extension
+            if not 0.0 <= ext_sp <= stroke:
+                ext_sp = min(max(ext_sp, 0.0), stroke)
+                flags |= P.Flag.EXTENSION_CLAMPED
+        if self.held is not None:
+            state, ext = self.held
+            m = self.plant.reset(self._rng, state, ext)
+            if self.enabled:
+                # The hand lets go where the motor takes over: this sample is the placed state.
+                self.held = None
+                setpoint = 0.0
+            else:
+                flags |= P.Flag.HELD
+        else:
+            m = self.plant.step(setpoint, ext_sp)
+            if abs(m.theta1) > self.params.arm_travel:
+                self._latch(P.Flag.ARM_LIMIT, P.Fault.ARM_LIMIT)
+        self.last = m
+        if self.enabled:
+            flags |= P.Flag.ENABLED
+        if self._refused:
+            flags |= P.Flag.REFUSED
+            self._refused = False
+        if self._rx_error:
+            flags |= P.Flag.RX_ERROR
+            self._rx_error = False
+        flags |= self.latched
+        t = P.Telemetry(
+            self.seq, self.boot_id & 0xFFFF, self.seq * self._period_us,
+            round(m.theta1 / self._q1), round(m.theta2 / self._q2), m.current, m.extension,
+            setpoint, c.seq if c is not None else 0, int(flags), int(self.fault),
+            self._response_us, self.rx_errors, self.late_commands, self.deadline_misses,
+        )
+        self.seq += 1
+        self._answered = False
+        self._response_us = 0xFFFF
+        return P.pack_telemetry(t)
+
+    def sent(self, now: float) -> None:
+        """The telemetry of the last ``tick`` left at host-clock time ``now`` [s]."""
+        self._sent_at = now
+
+
+class _Link:
+    """The emulator's side of one transport: a pty master or a TCP listener with one client."""
+
+    def __init__(self, mode: str, port: int = 0) -> None:
+        self.mode = mode
+        self.client: socket.socket | None = None
+        self.listener: socket.socket | None = None
+        self._slave = -1
+        if mode == "pty":
+            self.master, self._slave = os.openpty()
+            # Raw mode: no echo, no CR/LF translation, no signal characters; bytes pass as they are.
+            tty.setraw(self._slave, termios.TCSANOW)
+            os.set_blocking(self.master, False)
+            self.url = os.ttyname(self._slave)
+        elif mode == "tcp":
+            self.master = -1
+            self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            self.listener.bind(("127.0.0.1", port))
+            self.listener.listen(1)
+            self.listener.setblocking(False)
+            self.url = f"socket://127.0.0.1:{self.listener.getsockname()[1]}"
+        else:
+            raise InvalidOptionError(f"link: expected 'pty' or 'tcp', found {mode!r}")
+
+    def fds(self) -> list[Any]:
+        if self.mode == "pty":
+            return [self.master]
+        return [self.client] if self.client is not None else [self.listener]
+
+    def readable(self, ready: list[Any], device: Device) -> bytes:
+        """Bytes received (b"" if none); accepts a new TCP client."""
+        if self.mode == "pty":
+            try:
+                return os.read(self.master, 65536)
+            except (BlockingIOError, InterruptedError):
+                return b""
+        if self.client is None:
+            try:
+                conn, _ = self.listener.accept()  # type: ignore[union-attr]
+            except (BlockingIOError, InterruptedError):
+                return b""
+            conn.setblocking(False)
+            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self.client = conn
+            return b""
+        try:
+            data = self.client.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:
+            data = b""
+        if not data:
+            self.drop(device)
+        return data
+
+    def drop(self, device: Device) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        device.disconnect()
+
+    def send(self, data: bytes, device: Device) -> bool:
+        """Write one frame; a full buffer (nobody reading) drops it. True if it left."""
+        try:
+            if self.mode == "pty":
+                return os.write(self.master, data) == len(data)
+            if self.client is None:
+                return False
+            self.client.send(data)
+            return True
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            if self.mode == "tcp":
+                self.drop(device)
+            return False
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.listener is not None:
+            self.listener.close()
+        if self.mode == "pty":
+            os.close(self.master)
+            os.close(self._slave)
+
+
+class Emulator:
+    """The real-time loop around a ``Device`` on a pty or a TCP port of 127.0.0.1."""
+
+    def __init__(
+        self,
+        device: Device,
+        link: str = "tcp",
+        port: int = 0,
+        spin: float = 2e-4,
+    ) -> None:
+        self.device = device
+        self.link = _Link(link, port)
+        self.url = self.link.url
+        self.spin = float(spin)
+        self.decoder = StreamDecoder()
+        self._stop = False
+        self.samples = 0
+        self.resyncs = 0
+
+    def stop(self) -> None:
+        """Ask the loop to end after the current sample (signal-safe)."""
+        self._stop = True
+
+    def _service(self, timeout: float) -> None:
+        ready, _, _ = select.select(self.link.fds(), [], [], timeout)
+        if not ready:
+            return
+        data = self.link.readable(ready, self.device)
+        if not data:
+            return
+        now = time.perf_counter()
+        c = self.decoder.counters
+        before = c.cobs_errors + c.crc_errors + c.oversize
+        for payload in self.decoder.feed(data):
+            self.device.handle(payload, now)
+        self.device.bad_bytes(c.cobs_errors + c.crc_errors + c.oversize - before)
+
+    def run(self, seconds: float | None = None) -> None:
+        """Run samples until ``stop()`` (or for ``seconds`` of wall time)."""
+        period = self.device.config.period
+        gc.collect()
+        gc.freeze()
+        start = time.perf_counter()
+        deadline = start
+        end = math.inf if seconds is None else start + seconds
+        while not self._stop:
+            deadline += period
+            while True:
+                now = time.perf_counter()
+                remaining = deadline - now
+                if remaining <= 0.0:
+                    break
+                self._service(remaining - self.spin if remaining > self.spin else 0.0)
+            lateness = now - deadline
+            if lateness > 5 * period:
+                # Suspended or starved far beyond a sample: restart the schedule from now rather
+                # than bursting out the backlog (each skipped sample counts as a miss).
+                skipped = int(lateness / period)
+                self.device.deadline_misses += skipped
+                self.resyncs += 1
+                deadline = now
+            for hello in self.device.outbox:
+                self.link.send(encode_frame(hello), self.device)
+            self.device.outbox.clear()
+            frame = encode_frame(self.device.tick(late=lateness > 0.5 * period))
+            self.link.send(frame, self.device)
+            self.device.sent(time.perf_counter())
+            self.samples += 1
+            if now >= end:
+                break
+
+    def close(self) -> None:
+        self.link.close()
+
+
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(
+        prog="python -m rip_env.hardware.emulator",
+        description="Emulated pendulum controller speaking protocol v1 on a pty or TCP port.",
+    )
+    where = ap.add_mutually_exclusive_group()
+    where.add_argument("--tcp", type=int, metavar="PORT", default=None,
+                       help="listen on 127.0.0.1:PORT (0 picks a free port; the default)")
+    where.add_argument("--pty", action="store_true", help="open a pseudo-terminal instead")
+    ap.add_argument("--rate", type=float, default=1000.0, help="sample rate [Hz] (default 1000)")
+    ap.add_argument("--watchdog-ms", type=float, default=20.0, help="watchdog timeout [ms] (default 20)")
+    ap.add_argument("--spin-us", type=float, default=200.0,
+                    help="busy-wait this long before each sample [µs] (default 200)")
+    ap.add_argument("--seed", type=int, default=None, help="sensor noise seed")
+    ap.add_argument("--test-commands", action="store_true",
+                    help="TESTS ONLY: honour commands that place the pendulum, reboot, press e-stop")
+    ap.add_argument("--protocol-version", default=None, metavar="MAJOR.MINOR",
+                    help="TESTS ONLY: announce another protocol version")
+    ap.add_argument("--realtime", action="store_true",
+                    help="run under SCHED_FIFO (needs root or CAP_SYS_NICE; see rip_env.hardware.realtime)")
+    ap.add_argument("--seconds", type=float, default=None, help="exit after this long")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m rip_env.hardware.emulator``."""
+    a = _parse_args(argv)
+    version = P.PROTOCOL_VERSION
+    if a.protocol_version is not None:
+        major, _, minor = a.protocol_version.partition(".")
+        version = (int(major), int(minor or 0))
+    config = DeviceConfig(
+        sample_rate=a.rate, watchdog_timeout=a.watchdog_ms * 1e-3, test_commands=a.test_commands,
+        protocol_version=version, seed=a.seed,
+    )
+    device = Device(config)
+    if a.realtime:
+        request_realtime()
+    emu = Emulator(device, "pty" if a.pty else "tcp", a.tcp or 0, spin=a.spin_us * 1e-6)
+    signal.signal(signal.SIGTERM, lambda *_: emu.stop())
+    signal.signal(signal.SIGINT, lambda *_: emu.stop())
+    signal.signal(signal.SIGUSR1, lambda *_: device.press_estop())
+    print(f"{READY} url={emu.url}", flush=True)
+    try:
+        emu.run(a.seconds)
+    finally:
+        emu.close()
+        print(
+            f"emulator: {emu.samples} samples, {device.deadline_misses} deadline misses, "
+            f"{emu.resyncs} resyncs, {device.late_commands} late commands, "
+            f"{device.rx_errors} rx errors",
+            file=sys.stderr, flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
