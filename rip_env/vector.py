@@ -17,10 +17,12 @@ Autoreset follows Gymnasium's ``AutoresetMode.NEXT_STEP`` (as ``CartPoleVectorEn
 after an env terminates or truncates resets it, ignores its action and returns its reset
 observation with reward 0, ``terminated = truncated = False`` and its reset info.
 
-From about ``PARALLEL_MIN_ENVS`` envs the env loop runs on numba's threads
-(``NUMBA_NUM_THREADS``, default all cores; set it to 1 for one thread): the envs are
-independent, so results do not depend on the thread count. Without JIT
-(``NUMBA_DISABLE_JIT=1``) the results are the same, much slower.
+With ``parallel=True`` the env loop runs on numba's threads (``NUMBA_NUM_THREADS``, default
+all cores). The envs are independent, so the results do not depend on the thread count. It is
+off by default: Gymnasium's vector envs use one thread, several vector envs often run side by
+side in separate processes, and on a busy machine threads that wait for each other can make a
+step much slower rather than faster. Without JIT (``NUMBA_DISABLE_JIT=1``) the results are the
+same, much slower.
 
 Memory: each env keeps its block of ``rip_env.backends.sim.NOISE_BLOCK`` noise draws
 (32 KiB), i.e. 32 MiB per 1024 envs.
@@ -31,7 +33,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any, cast
 
-import numba
+import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -45,10 +47,6 @@ from rip_env.env import RotaryPendulumExtensibleEnv
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.params import PlantParams, SensorParams
 from rip_env.task import N_TASK_COEFFS
-
-PARALLEL_MIN_ENVS = 256
-"""From this many envs the step kernel runs multi-threaded (below it, thread start-up costs
-more than it saves)."""
 
 _PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
 
@@ -82,6 +80,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         20000); ``None`` never truncates.
     render_mode
         Only ``None``: render a single env instead.
+    parallel
+        Run the env loop on numba's threads (module docstring); default one thread.
 
     Spaces: ``single_action_space`` ``Box(-i_max, i_max, (1,))`` and ``action_space`` its batch
     (N, 1); observations (N, 6) or (N, 4) float32 in the single env's layout. Rewards are
@@ -114,6 +114,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         init_noise: float = 0.05,
         max_episode_steps: int | None = MAX_EPISODE_STEPS,
         render_mode: str | None = None,
+        parallel: bool = False,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise InvalidOptionError(f"num_envs: expected an integer >= 1, found {num_envs!r}")
@@ -184,11 +185,10 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._needs_reset = True
         self._mask = np.ones(n, dtype=np.bool_)
         self._mask.flags.writeable = False
-        self._kernel = (
-            batch_step_parallel
-            if n >= PARALLEL_MIN_ENVS and numba.config.NUMBA_NUM_THREADS > 1
-            else batch_step
-        )
+        if not isinstance(parallel, bool):
+            raise InvalidOptionError(f"parallel: expected True or False, found {parallel!r}")
+        self.parallel = parallel
+        self._kernel = batch_step_parallel if parallel else batch_step
 
     # ------------------------------------------------------------------ options
     def _per_env(self, key: str, value: Any) -> list[Any]:
@@ -350,7 +350,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         ``actions`` has shape (N, 1): the current command [A] of each env.
         """
         if self._needs_reset:
-            raise InvalidOptionError("call reset() before step()")
+            raise gym.error.ResetNeeded("call reset() before step()")
         a = self._actions(actions)
         n = self.num_envs
         resets = np.flatnonzero(self._prev_done) if self._n_done else None

@@ -1,0 +1,267 @@
+"""The vector env against its references: N single envs, and Gymnasium's own SyncVectorEnv.
+
+The single env is the reference: env k of a vector env seeded s must be, step for step, a
+single env reset with seed s + k and autoreset by hand as ``AutoresetMode.NEXT_STEP`` says.
+Everything is compared bitwise except ``sigma``, which the vector env takes from the kernels'
+σ(d) polynomials (a few ulp from ``rip_env.params.sigma``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import rip_env  # noqa: F401  (registers the env)
+from rip_env.backends.sim import NOISE_BLOCK
+from rip_env.errors import InvalidActionError, InvalidOptionError
+from rip_env.vector import RotaryPendulumExtensibleVectorEnv
+
+ENV_ID = "RotaryPendulumExtensible-v0"
+
+# Four different scenarios, one per env: constant, ramp, sinusoid and random steps.
+EXTENSIONS: list[Any] = [
+    0.05,
+    {"profile": "ramp", "start": 0.0, "end": 0.4, "t0": 0.02, "duration": 0.1},
+    {"profile": "sinusoid", "mean": 0.3, "amplitude": 0.2, "period": 0.08},
+    {"profile": "random_steps", "low": 0.0, "high": 0.5, "interval": 0.03, "count": 6},
+]
+N = len(EXTENSIONS)
+
+
+def _make_vec(**kwargs: Any) -> RotaryPendulumExtensibleVectorEnv:
+    env = gym.make_vec(ENV_ID, num_envs=kwargs.pop("num_envs", N),
+                       vectorization_mode="vector_entry_point", **kwargs)
+    assert isinstance(env, RotaryPendulumExtensibleVectorEnv)
+    return env
+
+
+def _assert_info_equal(vec_info: dict[str, Any], k: int, info: dict[str, Any]) -> None:
+    assert set(info) | {"_" + key for key in info} == set(vec_info)
+    for key, value in info.items():
+        assert vec_info["_" + key][k]
+        if key == "sigma":
+            np.testing.assert_allclose(vec_info[key][k], value, rtol=1e-12, atol=0)
+        else:
+            np.testing.assert_array_equal(vec_info[key][k], value, err_msg=key)
+
+
+def _run_against_singles(
+    vec: RotaryPendulumExtensibleVectorEnv,
+    singles: list[gym.Env],
+    seed: int,
+    options: dict[str, Any] | None,
+    single_options: list[dict[str, Any] | None],
+    actions: np.ndarray,
+) -> tuple[int, int]:
+    """Step both for len(actions) steps; return (terminations, truncations) seen."""
+    obs, info = vec.reset(seed=seed, options=options)
+    for k, env in enumerate(singles):
+        o, i = env.reset(seed=seed + k, options=single_options[k])
+        np.testing.assert_array_equal(obs[k], o)
+        _assert_info_equal(info, k, i)
+    done = [False] * len(singles)
+    n_term = n_trunc = 0
+    for t, a in enumerate(actions):
+        obs, rew, term, trunc, info = vec.step(a)
+        assert obs.dtype == np.float32 and rew.dtype == np.float64
+        for k, env in enumerate(singles):
+            if done[k]:
+                o, i = env.reset()
+                r, te, tr = 0.0, False, False
+            else:
+                o, r, te, tr, i = env.step(a[k])
+            done[k] = te or tr
+            np.testing.assert_array_equal(obs[k], o, err_msg=f"step {t}, env {k}")
+            assert (rew[k], term[k], trunc[k]) == (r, te, tr), f"step {t}, env {k}"
+            _assert_info_equal(info, k, i)
+        n_term += int(term.sum())
+        n_trunc += int(trunc.sum())
+    return n_term, n_trunc
+
+
+def test_make_vec_builds_the_vector_env() -> None:
+    vec = _make_vec()
+    assert vec.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert vec.max_episode_steps == rip_env.MAX_EPISODE_STEPS
+    single = gym.make(ENV_ID)
+    assert vec.single_observation_space == single.observation_space
+    assert vec.single_action_space == single.action_space
+    assert vec.observation_space.shape == (N, 6)
+    assert vec.action_space.shape == (N, 1)
+    obs, _ = vec.reset(seed=0)
+    assert vec.observation_space.contains(obs)
+    obs, rew, term, trunc, _ = vec.step(vec.action_space.sample())
+    assert vec.observation_space.contains(obs)
+    assert rew.shape == term.shape == trunc.shape == (N,)
+
+
+def test_vector_env_equals_single_envs_with_autoreset() -> None:
+    # A held current topples envs 0 and 2 (termination); small random currents leave envs 1
+    # and 3 up until the short horizon truncates them, so both autoreset paths run.
+    steps, horizon = 900, 250
+    vec = _make_vec(extension=EXTENSIONS, max_episode_steps=horizon)
+    singles = [gym.make(ENV_ID, extension=e, max_episode_steps=horizon) for e in EXTENSIONS]
+    actions = np.random.default_rng(1).uniform(-0.2, 0.2, size=(steps, N, 1)).astype(np.float32)
+    actions[:, 0] += 4.0
+    actions[:, 2] -= 3.0
+    n_term, n_trunc = _run_against_singles(vec, singles, 7, None, [None] * N, actions)
+    assert n_term >= 3 and n_trunc >= 3
+
+
+def test_per_env_reset_options_match_single_envs() -> None:
+    # Per-env profiles and sensor overrides (one env with a one-sample delay) given at reset,
+    # an (N, 4) initial state and a shared randomization drawn from each env's own generator.
+    states = np.array([[0.0, 0.0, 0.1 * k, 0.0] for k in range(N)])
+    sensors = [{}, {"delay_samples": 1}, {"current_noise_std": 0.1}, {}]
+    options = {
+        "extension": EXTENSIONS,
+        "sensors": sensors,
+        "state": states,
+        "randomize": {"arm_coulomb": (0.0, 0.1)},
+    }
+    single_options = [
+        {"extension": EXTENSIONS[k], "sensors": sensors[k], "state": states[k],
+         "randomize": {"arm_coulomb": (0.0, 0.1)}}
+        for k in range(N)
+    ]
+    vec = _make_vec(max_episode_steps=80)
+    singles = [gym.make(ENV_ID, max_episode_steps=80) for _ in range(N)]
+    actions = np.random.default_rng(2).uniform(-1, 1, size=(200, N, 1))
+    _run_against_singles(vec, singles, 11, options, single_options, actions)
+
+
+def test_sensors_mode_and_hanging_task_over_a_noise_block() -> None:
+    # Longer than one block of noise draws, so the per-env refill from each env's generator
+    # is exercised; the hanging task keeps going without terminating.
+    steps = NOISE_BLOCK + 50
+    kwargs: dict[str, Any] = {"task": "hanging", "obs_mode": "sensors"}
+    vec = _make_vec(num_envs=2, max_episode_steps=None, **kwargs)
+    singles = [gym.make(ENV_ID, max_episode_steps=None, **kwargs) for _ in range(2)]
+    actions = np.random.default_rng(3).uniform(-0.05, 0.05, size=(steps, 2, 1))
+    n_term, n_trunc = _run_against_singles(vec, singles, 5, None, [None, None], actions)
+    assert n_term == n_trunc == 0
+
+
+def test_vector_env_equals_gymnasium_sync_vector_env() -> None:
+    # Gymnasium's SyncVectorEnv over single envs is an independent implementation of the
+    # seeding (s + k), the NEXT_STEP autoreset and the info batching.
+    horizon, steps = 60, 250
+    vec = _make_vec(max_episode_steps=horizon)
+    sync = gym.make_vec(ENV_ID, num_envs=N, vectorization_mode="sync", max_episode_steps=horizon)
+    assert sync.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    o1, i1 = vec.reset(seed=3)
+    o2, i2 = sync.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(4)
+    for _ in range(steps):
+        a = rng.uniform(-5, 5, size=(N, 1)).astype(np.float32)
+        r1, r2 = vec.step(a), sync.step(a)
+        for x1, x2 in zip(r1[:4], r2[:4]):
+            np.testing.assert_array_equal(x1, x2)
+        assert set(r1[4]) == set(r2[4])
+        for key in r2[4]:
+            if key == "sigma":
+                np.testing.assert_allclose(r1[4][key], r2[4][key], rtol=1e-12, atol=0)
+            else:
+                np.testing.assert_array_equal(r1[4][key], r2[4][key], err_msg=key)
+
+
+def test_parallel_kernel_gives_the_same_results() -> None:
+    vec_s = _make_vec(num_envs=8, max_episode_steps=50)
+    vec_p = _make_vec(num_envs=8, max_episode_steps=50, parallel=True)
+    o1, _ = vec_s.reset(seed=9)
+    o2, _ = vec_p.reset(seed=9)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(5)
+    for _ in range(150):
+        a = rng.uniform(-4, 4, size=(8, 1))
+        r1, r2 = vec_s.step(a), vec_p.step(a)
+        for x1, x2 in zip(r1[:4], r2[:4]):
+            np.testing.assert_array_equal(x1, x2)
+        for key in r1[4]:
+            np.testing.assert_array_equal(r1[4][key], r2[4][key])
+
+
+def test_returned_arrays_are_not_reused() -> None:
+    vec = _make_vec()
+    obs0, info0 = vec.reset(seed=0)
+    a = np.zeros((N, 1), dtype=np.float32)
+    obs1, rew1, _, _, info1 = vec.step(a)
+    saved = obs1.copy(), rew1.copy(), info1["state"].copy()
+    vec.step(a + 1.0)
+    np.testing.assert_array_equal(obs1, saved[0])
+    np.testing.assert_array_equal(rew1, saved[1])
+    np.testing.assert_array_equal(info1["state"], saved[2])
+    assert not np.shares_memory(obs0, obs1)
+
+
+@pytest.mark.parametrize(
+    ("actions", "match"),
+    [
+        (np.zeros(N), r"expected shape \(4, 1\), found shape \(4,\)"),
+        (np.zeros((N, 2)), r"expected shape \(4, 1\), found shape \(4, 2\)"),
+        (np.array([[0.0], [np.nan], [0.0], [0.0]]), r"actions\[1\]: expected a finite current"),
+        (np.array([[0.0], [0.0], [np.inf], [0.0]], dtype=np.float32), r"actions\[2\]: expected a finite"),
+        (np.array([["a"]] * N), r"expected a real numeric array"),
+        ([[0.0], [0.0], [0.0], [None]], r"expected a real numeric array"),
+    ],
+)
+def test_bad_actions_raise_and_change_nothing(actions: Any, match: str) -> None:
+    vec = _make_vec()
+    ref = _make_vec()
+    vec.reset(seed=1)
+    ref.reset(seed=1)
+    with pytest.raises(InvalidActionError, match=match):
+        vec.step(actions)
+    a = np.full((N, 1), 0.3)
+    np.testing.assert_array_equal(vec.step(a)[0], ref.step(a)[0])
+
+
+def test_integer_actions_are_currents() -> None:
+    vec, ref = _make_vec(), _make_vec()
+    vec.reset(seed=2)
+    ref.reset(seed=2)
+    np.testing.assert_array_equal(
+        vec.step(np.ones((N, 1), dtype=np.int64))[0], ref.step(np.ones((N, 1)))[0]
+    )
+
+
+def test_step_before_reset_raises() -> None:
+    with pytest.raises(gym.error.ResetNeeded):
+        _make_vec().step(np.zeros((N, 1)))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"num_envs": 0}, r"num_envs: expected an integer >= 1, found 0"),
+        ({"extension": [0.0, 0.1]}, r"extension: expected one value for all envs or a list of 4, found a list of 2"),
+        ({"max_episode_steps": 0}, r"max_episode_steps: expected None or an integer >= 1, found 0"),
+        ({"render_mode": "rgb_array"}, r"render_mode: expected None"),
+        ({"parallel": 1}, r"parallel: expected True or False, found 1"),
+        ({"task": "swing"}, r"task: expected one of"),
+    ],
+)
+def test_bad_constructor_arguments(kwargs: dict[str, Any], match: str) -> None:
+    kwargs = {"num_envs": N, **kwargs}
+    with pytest.raises(InvalidOptionError, match=match):
+        RotaryPendulumExtensibleVectorEnv(**kwargs)
+
+
+@pytest.mark.parametrize(
+    ("seed", "options", "match"),
+    [
+        ([1, 2], None, r"seed: expected None, an int or a list of 4 seeds"),
+        (0, {"extension": [0.1] * 3}, r"options\['extension'\]: expected one value for all envs or a list of 4"),
+        (0, {"state": np.zeros((3, 4))}, r"options\['state'\]: expected shape \(4,\) or \(4, 4\), found \(3, 4\)"),
+        (0, {"bogus": 1}, r"unknown reset option"),
+        (0, [1], r"options: expected a mapping"),
+    ],
+)
+def test_bad_reset_arguments(seed: Any, options: Any, match: str) -> None:
+    with pytest.raises(InvalidOptionError, match=match):
+        _make_vec().reset(seed=seed, options=options)
