@@ -12,6 +12,7 @@ Observation layouts (``rip_env.env``):
 
 from __future__ import annotations
 
+import copy
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -55,3 +56,79 @@ def check_obs_mode(obs_mode: str) -> int:
     if obs_mode not in OBS_SIZES:
         raise InvalidOptionError(f"obs_mode: expected one of {sorted(OBS_SIZES)}, found {obs_mode!r}")
     return OBS_SIZES[obs_mode]
+
+
+class InvalidObservationError(ValueError):
+    """An observation has the wrong shape or (under the default policy) a non-finite entry."""
+
+
+class PerEnvAgent:
+    """``predict`` plumbing shared by the stateful controllers of this package.
+
+    A subclass sets ``obs_mode`` and ``obs_dim`` and implements ``_step_one(o) -> float`` (one
+    observation (obs_dim,) float64 → command [A]) and ``_reset_one()``. ``predict`` accepts
+    (obs_dim,) or (n, obs_dim). For n > 1 the agent keeps one independent copy of itself per
+    env index (``self`` is index 0; copies are made, reset, at the first batch of that size),
+    so every env of a ``VecEnv`` has its own filter and estimator state. ``episode_start``
+    (n,) resets the copies where true.
+    """
+
+    obs_mode: str
+    obs_dim: int
+    _peers: list[Any]
+
+    def _step_one(self, o: NDArray[np.float64]) -> float:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def _reset_one(self) -> None:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        """Start a new episode (every env index)."""
+        self._reset_one()
+        for peer in getattr(self, "_peers", []):
+            peer._reset_one()
+
+    def _peer(self, j: int) -> Any:
+        if j == 0:
+            return self
+        peers = self.__dict__.setdefault("_peers", [])
+        while len(peers) < j:
+            saved, self._peers = self._peers, []
+            try:
+                clone = copy.deepcopy(self)
+            finally:
+                self._peers = saved
+            clone._reset_one()
+            peers.append(clone)
+        return peers[j - 1]
+
+    def predict(
+        self,
+        observation: NDArray[np.floating[Any]],
+        state: Any = None,
+        episode_start: NDArray[np.bool_] | None = None,
+        deterministic: bool = True,
+    ) -> tuple[NDArray[np.float32], Any]:
+        """Current command(s) [A] for one observation (obs_dim,) or a batch (n, obs_dim)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        single = obs.ndim == 1
+        if obs.ndim not in (1, 2) or obs.shape[-1] != self.obs_dim:
+            raise InvalidObservationError(
+                f"observation: expected shape ({self.obs_dim},) or (n, {self.obs_dim}) for "
+                f"obs_mode={self.obs_mode!r}, found shape {obs.shape}"
+            )
+        batch = obs.reshape(1, -1) if single else obs
+        n = batch.shape[0]
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.shape[0] != n:
+                raise InvalidObservationError(
+                    f"episode_start: expected {n} flags, found shape {np.shape(episode_start)}"
+                )
+            for j in np.flatnonzero(starts):
+                self._peer(int(j))._reset_one()
+        out = np.empty((n, 1), dtype=np.float32)
+        for j in range(n):
+            out[j, 0] = self._peer(j)._step_one(batch[j])
+        return (out[0] if single else out), state

@@ -1,0 +1,152 @@
+"""``FixedLQR``: the paper's optimal regulator with a gain designed once.
+
+u = −F x̂ with F from the LQR of (9)-(10) on a given σ (default Table 1 at d = 0, i.e.
+``sigma(params, 0)``), Q = diag(1, 1, 100, 1), r = 1 (Table 2), and x̂ from the measured angles
+through ``agents.state_estimator`` (G1 velocity filters). The command saturates at ±i_max.
+
+For a batch of n observations the agent keeps one estimator state per env index
+(``agents.base.PerEnvAgent``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
+from agents.lqr import lqr, sampled_lqr
+from agents.state_estimator import StateEstimator, estimator_step
+from rip_env.errors import InvalidOptionError
+from rip_env.linear import linear_matrices
+from rip_env.params import PlantParams, sigma
+
+Q_PAPER = np.diag([1.0, 1.0, 100.0, 1.0])
+"""Q of Table 2 and (22), for x = [θ1, θ̇1, θ2, θ̇2]."""
+R_PAPER = np.eye(1)
+"""r = 1 of Table 2."""
+
+
+def design_gain(
+    sig: ArrayLike, l1: float, g: float, *, q: NDArray[np.float64] = Q_PAPER,
+    r: NDArray[np.float64] = R_PAPER, design: str = "continuous", dt: float = 1e-3,
+) -> NDArray[np.float64]:
+    """LQR gain F (4,) for u = −F x on the model A(σ), B(σ) of (9).
+
+    ``design``: ``"continuous"`` (the paper's, Hamiltonian eigenvector method) or ``"sampled"``
+    (digital LQR for a ZOH input at ``dt`` minimizing the same continuous cost).
+    """
+    a, b = linear_matrices(sig, l1, g)
+    if design == "continuous":
+        f, _, _ = lqr(a, b, q, r)
+    elif design == "sampled":
+        f, _, _ = sampled_lqr(a, b, q, r, dt)
+    else:
+        raise InvalidOptionError(f"design: expected 'continuous' or 'sampled', found {design!r}")
+    return np.ascontiguousarray(f.reshape(-1))
+
+
+@numba.njit(cache=True, nogil=True)
+def feedback_step(
+    fb: NDArray[np.float64], es: NDArray[np.float64], io: NDArray[np.float64],
+    xhat: NDArray[np.float64], gain: NDArray[np.float64], th1: float, th2: float,
+    ref2: float, i_max: float,
+) -> float:
+    """Estimator update and u = sat(−F x̂) [A] in one compiled call."""
+    estimator_step(fb, es, io, th1, th2, ref2, xhat)
+    u = -(gain[0] * xhat[0] + gain[1] * xhat[1] + gain[2] * xhat[2] + gain[3] * xhat[3])
+    return min(max(u, -i_max), i_max)
+
+
+class FixedLQR(PerEnvAgent):
+    """Fixed-gain LQR on estimated state.
+
+    Parameters
+    ----------
+    obs_mode
+        ``"state"`` or ``"sensors"`` (only the measured angles are used in either).
+    control_dt
+        Control period [s].
+    params
+        Nominal plant (l1, g, i_max and, unless ``sigma`` is given, σ at d = 0).
+    sigma
+        σ (6,) to design from; default ``sigma(params, 0)`` (Table 1 for the default plant).
+    gain
+        Use this F (4,) directly instead of designing one.
+    tau_v
+        Velocity filter time constant [s] (``agents.state_estimator``).
+    design
+        ``"continuous"`` or ``"sampled"`` (``design_gain``).
+    nan_policy
+        ``"raise"`` (default): a non-finite angle raises ``InvalidObservationError``;
+        ``"hold"``: the last finite angles are reused for that sample.
+    """
+
+    def __init__(
+        self,
+        *,
+        obs_mode: str = "sensors",
+        control_dt: float = 1e-3,
+        params: PlantParams | None = None,
+        sigma: ArrayLike | None = None,
+        gain: ArrayLike | None = None,
+        tau_v: float = 3e-3,
+        design: str = "continuous",
+        nan_policy: str = "raise",
+    ) -> None:
+        self.obs_dim = check_obs_mode(obs_mode)
+        self.obs_mode = obs_mode
+        self.params = params if params is not None else PlantParams()
+        if nan_policy not in ("raise", "hold"):
+            raise InvalidOptionError(f"nan_policy: expected 'raise' or 'hold', found {nan_policy!r}")
+        self.nan_policy = nan_policy
+        self.control_dt = float(control_dt)
+        self.design = design
+        self.l1, self.g = self.params.arm_length, self.params.gravity
+        self.i_max = self.params.current_max
+        self.sigma_design = (
+            np.asarray(sigma, dtype=np.float64).copy() if sigma is not None else globals()["sigma"](self.params, 0.0)
+        )
+        if gain is not None:
+            f = np.asarray(gain, dtype=np.float64).reshape(-1)
+            if f.shape != (4,) or not np.all(np.isfinite(f)):
+                raise InvalidOptionError(f"gain: expected 4 finite numbers, found {gain!r}")
+            self.gain = f.copy()
+        else:
+            self.gain = design_gain(self.sigma_design, self.l1, self.g, design=design, dt=self.control_dt)
+        self.estimator = StateEstimator(tau_v, self.control_dt, 0.0)
+        self._last = (0.0, 0.0)
+        self._peers = []
+
+    def _reset_one(self) -> None:
+        self.estimator.reset()
+        self._last = (0.0, 0.0)
+
+    def _angles(self, o: NDArray[np.float64]) -> tuple[float, float, float]:
+        if self.obs_mode == "state":
+            th1, th2, d = float(o[0]), float(o[2]), float(o[4])
+        else:
+            th1, th2, d = float(o[0]), float(o[1]), float(o[3])
+        if not (math.isfinite(th1) and math.isfinite(th2)):
+            if self.nan_policy == "raise":
+                raise InvalidObservationError(
+                    f"observation: expected finite angles θ1, θ2, found {th1!r}, {th2!r} "
+                    "(pass nan_policy='hold' to reuse the last finite sample)"
+                )
+            th1, th2 = self._last
+        else:
+            self._last = (th1, th2)
+        return th1, th2, d
+
+    def _step_one(self, o: NDArray[np.float64]) -> float:
+        th1, th2, _ = self._angles(o)
+        est = self.estimator
+        return feedback_step(est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
+
+
+def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> FixedLQR:
+    """Registry factory (``agents.registry``)."""
+    return FixedLQR(obs_mode=obs_mode, control_dt=control_dt, params=params, **kwargs)

@@ -1,0 +1,506 @@
+"""Linear-quadratic regulator design: continuous Riccati by the Hamiltonian, and sampled data.
+
+The paper (section 4.1) solves the Riccati equation "by the eigenvector method using the
+Hamilton matrix". For ẋ = A x + B u with cost ∫ xᵀQx + uᵀRu dt the Hamiltonian is
+
+    H = [[ A, -G ],
+         [-Q, -Aᵀ]],      G = B R⁻¹ Bᵀ,
+
+and if the columns of [U1; U2] (2n × n) span its stable invariant subspace, the stabilizing
+solution of AᵀX + XA − XGX + Q = 0 is X = U2 U1⁻¹, the gain is F = R⁻¹BᵀX and the control
+u = −F x (the paper's sign convention: Table 2 gives F = [−0.98, −1.5, 35.9, 6.61]).
+
+Two ways to get the subspace are offered:
+
+- ``method="eigen"`` (default, the paper's): the n eigenvectors of H with negative real part,
+  computed by a compiled LAPACK call (``_care_eigen``). Eigenvectors of a non-normal matrix can
+  be nearly parallel, so the condition number of U1 is checked; a redesign costs a few tens of
+  microseconds, which is what the self-tuning agent needs.
+- ``method="schur"``: the ordered real Schur form of H (``scipy.linalg.schur(sort="lhp")``),
+  the numerically sound reference, orthonormal basis of the same subspace.
+
+Every result is verified before it is returned: X finite, symmetric, the relative Riccati
+residual small, and the closed loop A − BF strictly stable. Nothing returns a silently wrong
+gain; failures raise the exceptions of this module.
+
+Sampled-data design: ``zoh`` discretizes (A, B) with a zero-order hold; ``dlqr`` solves the
+discrete Riccati equation by the ordered QZ decomposition of the symplectic pencil;
+``sampled_lqr`` designs the digital controller that minimizes the *continuous* cost over a
+ZOH input (the weights are integrated over one period, Van Loan's method), so that its gain
+tends to the continuous one as the period goes to zero.
+
+Matrix orders everywhere: A (n, n), B (n, m), Q (n, n), R (m, m), F (m, n), X (n, n).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "LQRError",
+    "DesignInputError",
+    "NotStabilizableError",
+    "IllConditionedError",
+    "care",
+    "lqr",
+    "zoh",
+    "dare",
+    "dlqr",
+    "sampled_lqr",
+    "sampled_weights",
+    "riccati_residual",
+    "RESIDUAL_TOL",
+    "raise_for_status",
+    "COND_MAX",
+]
+
+RESIDUAL_TOL = 1e-8
+"""Largest accepted relative Riccati residual ‖AᵀX + XA − XGX + Q‖ / (‖AᵀX‖ + ‖XA‖ + ‖XGX‖ + ‖Q‖)."""
+COND_MAX = 1e10
+"""Largest accepted condition number of U1 (the top block of the stable-subspace basis)."""
+IMAG_AXIS_TOL = 1e-9
+"""A Hamiltonian eigenvalue with |Re λ| ≤ IMAG_AXIS_TOL·‖H‖ counts as on the imaginary axis."""
+
+
+class LQRError(ArithmeticError):
+    """Base class of the design failures of this module (not raised itself)."""
+
+
+class DesignInputError(ValueError):
+    """A design input has the wrong shape, is not finite, or Q/R are not valid weights."""
+
+
+class NotStabilizableError(LQRError):
+    """(A, B) is not stabilizable, or (A, Q) has unobservable modes on the stability boundary.
+
+    The Hamiltonian then has eigenvalues on the imaginary axis (or the discrete pencil on the
+    unit circle) and no stabilizing Riccati solution exists.
+    """
+
+
+class IllConditionedError(LQRError):
+    """The stable subspace is numerically ill-conditioned or the Riccati residual is too large."""
+
+
+# ---------------------------------------------------------------------------- validation
+def _matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> NDArray[np.float64]:
+    try:
+        m = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise DesignInputError(f"{name}: expected a real array of shape {shape}, found {value!r}") from e
+    if m.ndim == 0 and shape == (1, 1):
+        m = m.reshape(1, 1)
+    if m.shape != shape:
+        raise DesignInputError(f"{name}: expected shape {shape}, found shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise DesignInputError(f"{name}: expected finite entries, found {m.tolist()!r}")
+    return m
+
+
+def _check_inputs(
+    a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    a_arr = np.asarray(a, dtype=np.float64) if not isinstance(a, np.ndarray) else a
+    if a_arr.ndim != 2 or a_arr.shape[0] != a_arr.shape[1] or a_arr.shape[0] == 0:
+        raise DesignInputError(f"A: expected a square (n, n) matrix, found shape {np.shape(a)}")
+    n = a_arr.shape[0]
+    b_arr = np.asarray(b, dtype=np.float64)
+    if b_arr.ndim == 1 and b_arr.shape[0] == n:
+        b_arr = b_arr.reshape(n, 1)
+    if b_arr.ndim != 2 or b_arr.shape[0] != n or b_arr.shape[1] == 0:
+        raise DesignInputError(f"B: expected shape ({n}, m), found shape {b_arr.shape}")
+    m = b_arr.shape[1]
+    a_m = _matrix("A", a_arr, (n, n))
+    b_m = _matrix("B", b_arr, (n, m))
+    q_m = _matrix("Q", q, (n, n))
+    r_m = _matrix("R", r, (m, m))
+    for name, w in (("Q", q_m), ("R", r_m)):
+        if not np.allclose(w, w.T, rtol=1e-12, atol=1e-14 * max(1.0, float(np.abs(w).max()))):
+            raise DesignInputError(f"{name}: expected a symmetric matrix, found {w.tolist()!r}")
+    qe = np.linalg.eigvalsh(0.5 * (q_m + q_m.T))
+    if qe.min() < -1e-12 * max(1.0, float(np.abs(qe).max())):
+        raise DesignInputError(f"Q: expected positive semidefinite, found eigenvalues {qe.tolist()}")
+    re = np.linalg.eigvalsh(0.5 * (r_m + r_m.T))
+    if re.min() <= 0.0:
+        raise DesignInputError(f"R: expected positive definite, found eigenvalues {re.tolist()}")
+    return a_m, b_m, 0.5 * (q_m + q_m.T), 0.5 * (r_m + r_m.T)
+
+
+# ---------------------------------------------------------------------------- continuous
+@numba.njit(cache=True, nogil=True)
+def _care_eigen(
+    a: NDArray[np.float64], g: NDArray[np.float64], q: NDArray[np.float64], x_out: NDArray[np.float64]
+) -> tuple[int, float, float]:
+    """Eigenvector method: X = U2 U1⁻¹ from the stable eigenvectors of the Hamiltonian.
+
+    Writes X into ``x_out`` (n, n). Returns (status, cond(U1), max |Im X| / max |X|) with status
+    0 = success, 1 = eigenvalue on or near the imaginary axis / not n stable eigenvalues,
+    2 = U1 singular or ill-conditioned.
+    """
+    n = a.shape[0]
+    h = np.empty((2 * n, 2 * n), dtype=np.complex128)
+    hnorm = 0.0
+    for i in range(n):
+        for j in range(n):
+            h[i, j] = a[i, j]
+            h[i, n + j] = -g[i, j]
+            h[n + i, j] = -q[i, j]
+            h[n + i, n + j] = -a[j, i]
+            hnorm = max(hnorm, abs(a[i, j]), abs(g[i, j]), abs(q[i, j]))
+    w, v = np.linalg.eig(h)
+    u1 = np.empty((n, n), dtype=np.complex128)
+    u2 = np.empty((n, n), dtype=np.complex128)
+    k = 0
+    tol = 1e-9 * max(hnorm, 1e-300)
+    for j in range(2 * n):
+        re = w[j].real
+        if abs(re) <= tol:
+            return 1, math.inf, 0.0
+        if re < 0.0:
+            if k == n:
+                return 1, math.inf, 0.0
+            for i in range(n):
+                u1[i, k] = v[i, j]
+                u2[i, k] = v[n + i, j]
+            k += 1
+    if k != n:
+        return 1, math.inf, 0.0
+    c = np.linalg.cond(u1)
+    if not c < 1e10:
+        return 2, c, 0.0
+    # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ
+    xt = np.linalg.solve(u1.T, u2.T)
+    xmax = 0.0
+    imax = 0.0
+    for i in range(n):
+        for j in range(n):
+            val = xt[j, i]
+            xmax = max(xmax, abs(val.real))
+            imax = max(imax, abs(val.imag))
+    for i in range(n):
+        for j in range(n):
+            # symmetrize: the exact solution is symmetric, rounding is not
+            x_out[i, j] = 0.5 * (xt[j, i].real + xt[i, j].real)
+    return 0, c, imax / max(xmax, 1e-300)
+
+
+@numba.njit(cache=True, nogil=True)
+def _lqr_kernel(
+    a: NDArray[np.float64], b: NDArray[np.float64], q: NDArray[np.float64], r: NDArray[np.float64],
+    f_out: NDArray[np.float64], x_out: NDArray[np.float64], poles_out: NDArray[np.complex128],
+) -> tuple[int, float]:
+    """Compiled, verified eigenvector-method LQR (the self-tuning agent's redesign).
+
+    Inputs are assumed validated (shapes, finiteness, R positive definite). Writes F (m, n),
+    X (n, n) and the closed-loop poles (n,). Returns (status, relative residual) with status
+    0 = success, 1 = imaginary-axis eigenvalue / not stabilizable, 2 = ill-conditioned U1,
+    3 = complex X, 4 = residual too large, 5 = closed loop not stable, 6 = non-finite result.
+    """
+    n = a.shape[0]
+    rinv = np.linalg.inv(r)
+    rbt = rinv @ b.T
+    g = b @ rbt
+    status, cond, imag = _care_eigen(a, g, q, x_out)
+    if status != 0:
+        return status, math.inf
+    if not imag <= 1e-8:
+        return 3, math.inf
+    for i in range(n):
+        for j in range(n):
+            if not math.isfinite(x_out[i, j]):
+                return 6, math.inf
+    atx = a.T @ x_out
+    xa = x_out @ a
+    xgx = x_out @ g @ x_out
+    num = 0.0
+    den = 0.0
+    for i in range(n):
+        for j in range(n):
+            num += abs(atx[i, j] + xa[i, j] - xgx[i, j] + q[i, j])
+            den += abs(atx[i, j]) + abs(xa[i, j]) + abs(xgx[i, j]) + abs(q[i, j])
+    rel = num / max(den, 1e-300)
+    # the 1-norms here are entry sums, a slightly looser scale than riccati_residual's; the
+    # tolerance is the same order
+    if not rel <= RESIDUAL_TOL:
+        return 4, rel
+    f = rbt @ x_out
+    f_out[:, :] = f
+    acl = (a - b @ f).astype(np.complex128)
+    e = np.linalg.eigvals(acl)
+    for i in range(n):
+        poles_out[i] = e[i]
+        if not e[i].real < 0.0:
+            return 5, rel
+    return 0, rel
+
+
+_KERNEL_MESSAGES = {
+    1: (NotStabilizableError, "Hamiltonian: expected no eigenvalues on the imaginary axis and n stable ones"),
+    2: (IllConditionedError, f"stable eigenvectors: expected cond(U1) < {COND_MAX:g}"),
+    3: (IllConditionedError, "Riccati solution: expected a real X, found a complex one"),
+    4: (IllConditionedError, f"Riccati residual: expected <= {RESIDUAL_TOL:g} (relative)"),
+    5: (NotStabilizableError, "closed loop A - BF: expected all eigenvalues in Re < 0"),
+    6: (IllConditionedError, "Riccati solution: expected finite entries"),
+}
+
+
+def raise_for_status(status: int) -> None:
+    """Raise the exception that a ``_lqr_kernel`` status code stands for (0: nothing)."""
+    if status in _KERNEL_MESSAGES:
+        cls, msg = _KERNEL_MESSAGES[status]
+        raise cls(f"{msg} (kernel status {status})")
+
+
+def riccati_residual(
+    a: NDArray[np.float64], b: NDArray[np.float64], q: NDArray[np.float64],
+    r: NDArray[np.float64], x: NDArray[np.float64],
+) -> float:
+    """Relative residual of the continuous Riccati equation AᵀX + XA − XBR⁻¹BᵀX + Q = 0."""
+    g = b @ np.linalg.solve(r, b.T)
+    terms = (a.T @ x, x @ a, x @ g @ x, q)
+    res = terms[0] + terms[1] - terms[2] + terms[3]
+    scale = sum(float(np.linalg.norm(t, 1)) for t in terms)
+    return float(np.linalg.norm(res, 1)) / max(scale, 1e-300)
+
+
+def _verify_continuous(
+    a: NDArray[np.float64], b: NDArray[np.float64], q: NDArray[np.float64],
+    r: NDArray[np.float64], x: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+    if not np.all(np.isfinite(x)):
+        raise IllConditionedError(f"Riccati solution: expected finite entries, found {x.tolist()!r}")
+    res = riccati_residual(a, b, q, r, x)
+    if not res <= RESIDUAL_TOL:
+        raise IllConditionedError(
+            f"Riccati residual: expected <= {RESIDUAL_TOL:g} (relative), found {res:.3g}"
+        )
+    f = np.linalg.solve(r, b.T @ x)
+    e = np.linalg.eigvals(a - b @ f)
+    if not np.all(e.real < 0.0):
+        raise NotStabilizableError(
+            f"closed loop A - BF: expected all eigenvalues in Re < 0, found {np.sort_complex(e).tolist()}"
+        )
+    return f, e
+
+
+def care(a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike, *, method: str = "eigen") -> NDArray[np.float64]:
+    """Stabilizing solution X (n, n) of AᵀX + XA − XBR⁻¹BᵀX + Q = 0.
+
+    Parameters
+    ----------
+    a, b, q, r
+        A (n, n), B (n, m), Q (n, n) symmetric positive semidefinite, R (m, m) positive definite.
+    method
+        ``"eigen"`` (eigenvectors of the Hamiltonian, the paper's method) or ``"schur"``
+        (ordered real Schur form).
+
+    Raises
+    ------
+    DesignInputError
+        Wrong shapes, non-finite entries, non-symmetric or indefinite weights, unknown method.
+    NotStabilizableError
+        The Hamiltonian has eigenvalues on the imaginary axis, or the result does not stabilize.
+    IllConditionedError
+        The stable-subspace basis is ill-conditioned or the residual exceeds ``RESIDUAL_TOL``.
+    """
+    x, _, _ = _care_checked(*_check_inputs(a, b, q, r), method)
+    return x
+
+
+def _care_checked(
+    a: NDArray[np.float64], b: NDArray[np.float64], q: NDArray[np.float64],
+    r: NDArray[np.float64], method: str,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
+    n = a.shape[0]
+    g = b @ np.linalg.solve(r, b.T)
+    if method == "eigen":
+        x = np.empty((n, n))
+        status, cond, imag = _care_eigen(a, g, q, x)
+        if status == 1:
+            raise NotStabilizableError(
+                "Hamiltonian: expected no eigenvalues on the imaginary axis and n stable ones "
+                "(is (A, B) stabilizable and (A, Q) detectable?), found otherwise"
+            )
+        if status == 2:
+            raise IllConditionedError(
+                f"stable eigenvectors: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}"
+            )
+        if imag > 1e-8:
+            raise IllConditionedError(
+                f"Riccati solution: expected a real X, found relative imaginary part {imag:.3g}"
+            )
+    elif method == "schur":
+        h = np.block([[a, -g], [-q, -a.T]])
+        hn = float(np.abs(h).max())
+        ev = np.linalg.eigvals(h)
+        if np.any(np.abs(ev.real) <= IMAG_AXIS_TOL * max(hn, 1e-300)):
+            raise NotStabilizableError(
+                "Hamiltonian: expected no eigenvalues on the imaginary axis (is (A, B) "
+                f"stabilizable and (A, Q) detectable?), found {np.sort_complex(ev).tolist()}"
+            )
+        t, z, sdim = scipy.linalg.schur(h, output="real", sort="lhp")
+        if sdim != n:
+            raise NotStabilizableError(f"Hamiltonian: expected {n} stable eigenvalues, found {sdim}")
+        u1, u2 = z[:n, :n], z[n:, :n]
+        cond = float(np.linalg.cond(u1))
+        if not cond < COND_MAX:
+            raise IllConditionedError(f"Schur basis: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}")
+        x = np.linalg.solve(u1.T, u2.T).T
+        x = 0.5 * (x + x.T)
+    else:
+        raise DesignInputError(f"method: expected 'eigen' or 'schur', found {method!r}")
+    f, e = _verify_continuous(a, b, q, r, x)
+    return x, f, e
+
+
+def lqr(
+    a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike, *, method: str = "eigen"
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
+    """Continuous LQR: gain F (m, n) for u = −F x, Riccati solution X (n, n), closed-loop poles.
+
+    Same arguments and exceptions as ``care``; the returned triple is ordered like
+    python-control's ``control.lqr`` (K, S, E).
+    """
+    a_m, b_m, q_m, r_m = _check_inputs(a, b, q, r)
+    x, f, e = _care_checked(a_m, b_m, q_m, r_m, method)
+    return f, x, e
+
+
+# ---------------------------------------------------------------------------- discrete
+def zoh(a: ArrayLike, b: ArrayLike, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Zero-order-hold discretization: Ad = e^{A T}, Bd = ∫₀ᵀ e^{A s} ds B, T = ``dt`` [s]."""
+    a_m = np.asarray(a, dtype=np.float64)
+    b_m = np.asarray(b, dtype=np.float64)
+    if a_m.ndim != 2 or a_m.shape[0] != a_m.shape[1] or b_m.ndim != 2 or b_m.shape[0] != a_m.shape[0]:
+        raise DesignInputError(
+            f"zoh: expected A (n, n) and B (n, m), found shapes {a_m.shape} and {b_m.shape}"
+        )
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise DesignInputError(f"dt: expected a positive number of seconds, found {dt!r}")
+    n, m = b_m.shape
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n] = a_m
+    blk[:n, n:] = b_m
+    e = scipy.linalg.expm(blk * dt)
+    return e[:n, :n], e[:n, n:]
+
+
+def sampled_weights(
+    a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike, dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """ZOH model and the discrete weights equivalent to the continuous cost over a period.
+
+    Returns (Ad, Bd, Qd, Rd, Nd) with Σₖ xₖᵀQd xₖ + 2xₖᵀNd uₖ + uₖᵀRd uₖ = ∫ xᵀQx + uᵀRu dt
+    for a piecewise-constant u (Van Loan, 1978).
+    """
+    a_m, b_m, q_m, r_m = _check_inputs(a, b, q, r)
+    n, m = b_m.shape
+    az = np.zeros((n + m, n + m))
+    az[:n, :n] = a_m
+    az[:n, n:] = b_m
+    qz = np.zeros((n + m, n + m))
+    qz[:n, :n] = q_m
+    qz[n:, n:] = r_m
+    big = np.zeros((2 * (n + m), 2 * (n + m)))
+    big[: n + m, : n + m] = -az.T
+    big[: n + m, n + m :] = qz
+    big[n + m :, n + m :] = az
+    e = scipy.linalg.expm(big * dt)
+    phi = e[n + m :, n + m :]
+    wz = phi.T @ e[: n + m, n + m :]
+    wz = 0.5 * (wz + wz.T)
+    return phi[:n, :n], phi[:n, n:], wz[:n, :n], wz[n:, n:], wz[:n, n:]
+
+
+def dare(
+    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """Stabilizing solution X of the discrete Riccati equation (with optional cross weight N).
+
+    X = AᵀXA − (AᵀXB + N)(R + BᵀXB)⁻¹(BᵀXA + Nᵀ) + Q, solved by the ordered QZ decomposition
+    of the symplectic pencil (eigenvalues inside the unit circle).
+    """
+    return _dare_checked(ad, bd, q, r, n_cross)[0]
+
+
+def _dare_checked(
+    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
+    a, b, qm, rm = _check_inputs(ad, bd, q, r)
+    n, m = b.shape
+    nc = np.zeros((n, m)) if n_cross is None else _matrix("N", n_cross, (n, m))
+    rinv_nt = np.linalg.solve(rm, nc.T)
+    a2 = a - b @ rinv_nt
+    q2 = qm - nc @ rinv_nt
+    q2 = 0.5 * (q2 + q2.T)
+    g = b @ np.linalg.solve(rm, b.T)
+    eye = np.eye(n)
+    zero = np.zeros((n, n))
+    left = np.block([[a2, zero], [-q2, eye]])
+    right = np.block([[eye, g], [zero, a2.T]])
+    try:
+        aa, bb, alpha, beta, _, z = scipy.linalg.ordqz(left, right, sort="iuc", output="real")
+    except (ValueError, np.linalg.LinAlgError) as e:
+        raise IllConditionedError(f"QZ of the symplectic pencil failed: {e}") from e
+    mag = np.where(np.abs(beta) > 0, np.abs(alpha) / np.where(beta == 0, 1, np.abs(beta)), np.inf)
+    if np.any(np.abs(mag - 1.0) <= 1e-9):
+        raise NotStabilizableError(
+            "symplectic pencil: expected no eigenvalues on the unit circle (is (A, B) "
+            f"stabilizable?), found moduli {np.sort(mag).tolist()}"
+        )
+    if int(np.sum(mag < 1.0)) != n:
+        raise NotStabilizableError(f"symplectic pencil: expected {n} eigenvalues inside the unit circle")
+    u1, u2 = z[:n, :n], z[n:, :n]
+    cond = float(np.linalg.cond(u1))
+    if not cond < COND_MAX:
+        raise IllConditionedError(f"QZ basis: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}")
+    x = np.linalg.solve(u1.T, u2.T).T
+    x = 0.5 * (x + x.T)
+    if not np.all(np.isfinite(x)):
+        raise IllConditionedError("discrete Riccati solution: expected finite entries")
+    s = rm + b.T @ x @ b
+    f = np.linalg.solve(s, b.T @ x @ a + nc.T)
+    res = a.T @ x @ a - (a.T @ x @ b + nc) @ f + qm - x
+    scale = float(np.linalg.norm(a.T @ x @ a, 1) + np.linalg.norm(x, 1) + np.linalg.norm(qm, 1))
+    rel = float(np.linalg.norm(res, 1)) / max(scale, 1e-300)
+    if not rel <= 1e-7:
+        raise IllConditionedError(f"discrete Riccati residual: expected <= 1e-07 (relative), found {rel:.3g}")
+    e = np.linalg.eigvals(a - b @ f)
+    if not np.all(np.abs(e) < 1.0):
+        raise NotStabilizableError(
+            f"closed loop Ad - Bd F: expected all |eigenvalues| < 1, found {np.abs(e).tolist()}"
+        )
+    return x, f, e
+
+
+def dlqr(
+    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
+    """Discrete LQR: gain F (m, n) for uₖ = −F xₖ, Riccati solution X, closed-loop poles.
+
+    Ordered like python-control's ``control.dlqr`` (K, S, E). Exceptions as ``care``.
+    """
+    x, f, e = _dare_checked(ad, bd, q, r, n_cross)
+    return f, x, e
+
+
+def sampled_lqr(
+    a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike, dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
+    """Digital LQR for a ZOH input held over ``dt`` [s], minimizing the continuous cost.
+
+    Returns (F, X, E) as ``dlqr``; E are the discrete closed-loop poles (|z| < 1).
+    """
+    ad, bd, qd, rd, nd = sampled_weights(a, b, q, r, dt)
+    return dlqr(ad, bd, qd, rd, nd)
+
+
+def design_summary(f: NDArray[np.float64], e: NDArray[np.complex128]) -> dict[str, Any]:
+    """A plain-data description of a design (gain list and poles), for reports and histories."""
+    return {"gain": np.asarray(f).reshape(-1).tolist(), "poles": [complex(z) for z in e]}

@@ -1,0 +1,73 @@
+"""``OracleLQR``: the upper bound, an LQR redesigned from the true σ at the measured extension.
+
+It knows the geometry (the nominal ``PlantParams`` it is given), so at every measured
+extension d it can compute σ(params, d) and redesign; what a self-tuning controller has to
+estimate, the oracle reads off the plant's construction. It still sees only the observation
+(measured angles and d), so it runs unchanged on the hardware backend as long as the given
+params describe the device. Redesigns happen when the measured d has moved by more than
+``redesign_tol`` [m] since the last one (a compiled eigenvector-method LQR, tens of µs).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from agents.fixed_lqr import Q_PAPER, R_PAPER, FixedLQR, feedback_step
+from agents.lqr import _lqr_kernel, raise_for_status
+from rip_env.errors import InvalidOptionError
+from rip_env.linear import linear_matrices
+from rip_env.params import PlantParams, sigma
+
+
+class OracleLQR(FixedLQR):
+    """LQR on σ(params, d_measured), redesigned as d moves (see module docstring).
+
+    Parameters are those of ``FixedLQR`` (``sigma``/``gain`` are not accepted) plus
+    ``redesign_tol`` [m]. ``design="continuous"`` only (the compiled redesign path).
+    """
+
+    def __init__(self, *, redesign_tol: float = 1e-3, **kwargs: Any) -> None:
+        for k in ("sigma", "gain"):
+            if k in kwargs:
+                raise InvalidOptionError(f"OracleLQR: {k!r} is not an option (the oracle designs from params)")
+        if not (isinstance(redesign_tol, (int, float)) and math.isfinite(redesign_tol) and redesign_tol > 0):
+            raise InvalidOptionError(f"redesign_tol: expected a positive number of metres, found {redesign_tol!r}")
+        super().__init__(**kwargs)
+        if self.design != "continuous":
+            raise InvalidOptionError(f"OracleLQR design: expected 'continuous', found {self.design!r}")
+        self.redesign_tol = float(redesign_tol)
+        self._d_design = math.nan
+        self._f = np.zeros((1, 4))
+        self._x = np.zeros((4, 4))
+        self._poles = np.zeros(4, dtype=np.complex128)
+        self.n_redesigns = 0
+
+    def _reset_one(self) -> None:
+        super()._reset_one()
+        self._d_design = math.nan
+
+    def redesign(self, d: float) -> None:
+        """Set the gain to the LQR of σ(params, d), d [m] (clipped to the stroke)."""
+        d = min(max(d, 0.0), self.params.stroke)
+        a, b = linear_matrices(sigma(self.params, d), self.l1, self.g)
+        status, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
+        raise_for_status(status)
+        self.gain[:] = self._f[0]
+        self._d_design = d
+        self.n_redesigns += 1
+
+    def _step_one(self, o: NDArray[np.float64]) -> float:
+        th1, th2, d = self._angles(o)
+        if math.isfinite(d) and not abs(d - self._d_design) <= self.redesign_tol:
+            self.redesign(d)
+        est = self.estimator
+        return feedback_step(est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
+
+
+def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> OracleLQR:
+    """Registry factory (``agents.registry``)."""
+    return OracleLQR(obs_mode=obs_mode, control_dt=control_dt, params=params, **kwargs)
