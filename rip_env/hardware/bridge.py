@@ -203,6 +203,7 @@ class HardwareBackend:
         self._ext = 0.0
         self._enabled = False
         self._wrap_base = {"rx": 0, "late": 0, "miss": 0}
+        self._fault_frame: P.Telemetry | None = None
         self.log: StepLog | None = None
         if log_path == "auto":
             log_dir = os.path.join(os.environ.get("RIP_ENV_LOG_DIR", tempfile.gettempdir()), "rip-env-logs")
@@ -560,6 +561,7 @@ class HardwareBackend:
             if fl & (P.Flag.WATCHDOG | P.Flag.ESTOP) or not fl & (P.Flag.ENABLED | P.Flag.ARM_LIMIT):
                 self._enabled = False
                 self.counters.safety_faults += 1
+                self._fault_frame = t
                 kind = (WatchdogTrippedError if fl & P.Flag.WATCHDOG
                         else EStopError if fl & P.Flag.ESTOP else DeviceFaultError)
                 raise kind(
@@ -602,7 +604,8 @@ class HardwareBackend:
             self.counters.disconnects += 1
         self._enabled = False
         self._safe_zero()
-        self._log("fault", None, None, 0, f"{type(e).__name__}: {e}")
+        self._log("fault", self._fault_frame, None, 0, f"{type(e).__name__}: {e}")
+        self._fault_frame = None
         if self.log is not None:
             self.log.flush()
         if self._tx is not None:

@@ -203,9 +203,10 @@ class Device:
             return
         self.command = c
         self.command_sample = self.seq
-        if c.answers == self.seq - 1 and self._sent_at is not None and not self._answered:
+        if c.answers == self.seq - 1 and not self._answered:
             self._answered = True
-            self._response_us = min(0xFFFF, max(0, round((now - self._sent_at) * 1e6)))
+            if self._sent_at is not None:
+                self._response_us = min(0xFFFF, max(0, round((now - self._sent_at) * 1e6)))
         if c.mode == P.Mode.ESTOP:
             self._latch(P.Flag.ESTOP, P.Fault.ESTOP)
         elif c.mode == P.Mode.CLEAR:
