@@ -303,6 +303,19 @@ def test_state_mode_velocities_are_backward_differences_of_the_measured_angles()
         assert float(obs[3]) == pytest.approx(w2, abs=1e-3)
 
 
+def test_theta2_velocity_is_continuous_across_the_wrap() -> None:
+    # Hanging, swinging through θ2 = π where the wrapped reading jumps from +π to -π.
+    env = make(task="hanging", sensors="ideal")
+    obs, _ = env.reset(seed=0, options={"state": [0.0, 0.0, math.pi - 0.01, 2.0]})
+    crossed = False
+    for _ in range(20):
+        prev = obs
+        obs, *_ = env.step(act(0.0))
+        crossed |= float(prev[2]) > 3.0 and float(obs[2]) < -3.0
+        assert float(obs[3]) == pytest.approx(2.0, abs=0.1)
+    assert crossed
+
+
 def test_both_modes_report_the_same_measurements() -> None:
     o_state, _, _ = rollout(make(obs_mode="state", extension=RAMP), 9, 150)
     o_sens, _, _ = rollout(make(obs_mode="sensors", extension=RAMP), 9, 150)
