@@ -272,15 +272,17 @@ def test_ideal_sensors_report_the_true_state(obs_mode: str) -> None:
     assert infos[-1]["extension"] > 0.01  # the ramp moved the extension (1 m/s² for 0.18 s)
 
 
-def test_realistic_sensors_are_within_their_quantization() -> None:
+@pytest.mark.parametrize("obs_mode", ["state", "sensors"])
+def test_realistic_sensors_are_within_their_quantization(obs_mode: str) -> None:
     s = SensorParams()
     q1 = 2 * math.pi / s.arm_counts_per_rev
     q2 = 2 * math.pi / s.pendulum_counts_per_rev
-    env = make(extension=RAMP)
+    env = make(extension=RAMP, obs_mode=obs_mode)
     obs_list, _, infos = rollout(env, 5, 300)
+    assert len(obs_list) == 301
     err_i = []
     for obs, info in zip(obs_list, infos, strict=True):
-        th1, th2, i, d = _measured(obs, "state")
+        th1, th2, i, d = _measured(obs, obs_mode)
         x = info["state"]
         assert abs(th1 - x[0]) <= q1 / 2 + 1e-6
         assert abs(wrap_angle(th2 - x[2])) <= q2 / 2 + 1e-6
@@ -341,6 +343,18 @@ def test_reward_is_the_documented_formula_and_at_least_control_dt() -> None:
         assert float(r) >= env.control_dt
         if terminated:
             break
+
+
+def test_twenty_seconds_exactly_upright_return_40() -> None:
+    # The manual's figure: upright equilibrium, no input, ideal sensors, gym.make's horizon.
+    env = gym.make(ENV_ID, sensors="ideal")
+    env.reset(seed=0, options={"state": [0.0, 0.0, 0.0, 0.0]})
+    total, truncated, terminated = 0.0, False, False
+    while not (truncated or terminated):
+        _, r, terminated, truncated, _ = env.step(act(0.0))
+        total += float(r)
+    assert truncated and not terminated
+    assert total == pytest.approx(40.0, rel=1e-12)
 
 
 def test_hanging_reward_uses_the_deviation_from_hanging() -> None:
