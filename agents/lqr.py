@@ -140,8 +140,9 @@ def _care_eigen(
     """Eigenvector method: X = U2 U1⁻¹ from the stable eigenvectors of the Hamiltonian.
 
     Writes X into ``x_out`` (n, n). Returns (status, cond(U1), max |Im X| / max |X|) with status
-    0 = success, 1 = eigenvalue on or near the imaginary axis / not n stable eigenvalues,
-    2 = U1 singular or ill-conditioned.
+    0 = success, 1 = eigenvalue on or near the imaginary axis / not n stable eigenvalues /
+    U1 numerically singular (cond ≥ 1e14: not stabilizable), 2 = U1 ill-conditioned
+    (cond ≥ ``COND_MAX``).
     """
     n = a.shape[0]
     h = np.empty((2 * n, 2 * n), dtype=np.complex128)
@@ -172,6 +173,10 @@ def _care_eigen(
     if k != n:
         return 1, math.inf, 0.0
     c = np.linalg.cond(u1)
+    if not c < 1e14:
+        # numerically singular U1: a stable Hamiltonian mode with no state component, which
+        # is what an uncontrollable unstable mode of (A, B) produces
+        return 1, c, 0.0
     if not c < 1e10:
         return 2, c, 0.0
     # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ
@@ -324,8 +329,8 @@ def _care_checked(
         status, cond, imag = _care_eigen(a, g, q, x)
         if status == 1:
             raise NotStabilizableError(
-                "Hamiltonian: expected no eigenvalues on the imaginary axis and n stable ones "
-                "(is (A, B) stabilizable and (A, Q) detectable?), found otherwise"
+                "Hamiltonian: expected no eigenvalues on the imaginary axis, n stable ones and a "
+                f"regular U1 (is (A, B) stabilizable and (A, Q) detectable?), found cond(U1) = {cond:.3g}"
             )
         if status == 2:
             raise IllConditionedError(
@@ -349,6 +354,10 @@ def _care_checked(
             raise NotStabilizableError(f"Hamiltonian: expected {n} stable eigenvalues, found {sdim}")
         u1, u2 = z[:n, :n], z[n:, :n]
         cond = float(np.linalg.cond(u1))
+        if not cond < 1e14:
+            raise NotStabilizableError(
+                f"Schur basis: U1 is singular (cond {cond:.3g}); expected (A, B) stabilizable"
+            )
         if not cond < COND_MAX:
             raise IllConditionedError(f"Schur basis: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}")
         x = np.linalg.solve(u1.T, u2.T).T
@@ -458,6 +467,8 @@ def _dare_checked(
         raise NotStabilizableError(f"symplectic pencil: expected {n} eigenvalues inside the unit circle")
     u1, u2 = z[:n, :n], z[n:, :n]
     cond = float(np.linalg.cond(u1))
+    if not cond < 1e14:
+        raise NotStabilizableError(f"QZ basis: U1 is singular (cond {cond:.3g}); expected (A, B) stabilizable")
     if not cond < COND_MAX:
         raise IllConditionedError(f"QZ basis: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}")
     x = np.linalg.solve(u1.T, u2.T).T
