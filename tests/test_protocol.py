@@ -161,8 +161,9 @@ def test_watchdog_cuts_the_motor_within_its_timeout() -> None:
     tripped = [t for t in ticks if t.flags & P.Flag.WATCHDOG]
     assert tripped, "the watchdog never tripped"
     first = tripped[0]
-    # Samples run at 1 kHz: the motor must be off no later than 20 ms after the last command.
-    assert (first.seq - last_command_sample) * 1e-3 <= 0.02 + 1e-12
+    # The command arrived before sample last_command_sample, i.e. at most one period before
+    # it: the motor must be off no later than 20 ms after it, and not before 19 ms.
+    assert (first.seq - last_command_sample + 1) * 1e-3 == pytest.approx(0.02)
     assert first.setpoint == 0.0 and first.fault == P.Fault.WATCHDOG
     assert all(t.setpoint == 3.0 for t in ticks if t.seq < first.seq)
     assert all(t.setpoint == 0.0 and t.flags & P.Flag.WATCHDOG for t in ticks if t.seq >= first.seq)

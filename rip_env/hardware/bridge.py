@@ -381,6 +381,9 @@ class HardwareBackend:
                     self._last = frame
                     newest = frame
                 elif type(frame) is P.Hello:
+                    if self.hello is not None and frame.boot_id == self.hello.boot_id:
+                        # A second answer to a repeated handshake request: same boot, harmless.
+                        continue
                     c.device_resets += 1
                     raise DeviceResetError(
                         f"{self.port}: expected telemetry, found an unsolicited HELLO: the device rebooted"
@@ -418,10 +421,10 @@ class HardwareBackend:
         if self.log is None:
             return
         if t is None:
-            values: tuple[Any, ...] = ("",) * 9
+            values: tuple[Any, ...] = ("",) * 10
         else:
             values = (t.seq, t.time_us * 1e-6, t.arm_counts * self._q1, t.pendulum_counts * self._q2,
-                      t.current, t.extension, t.setpoint, t.flags, t.fault)
+                      t.current, t.extension, t.setpoint, t.ack, t.flags, t.fault)
         self.log.row(event, (*values, self._cmd_seq, self._u, self._ext,
                              "" if rtt is None else f"{rtt:.1f}",
                              "" if t is None else t.response_us, skipped), note)

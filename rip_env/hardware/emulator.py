@@ -244,7 +244,9 @@ class Device:
         if want and self.latched:
             self._refused = True
             want = False
-        if want and self.seq - self.command_sample >= self._watchdog_samples:
+        if want and self.seq - self.command_sample >= self._watchdog_samples - 1:
+            # The command arrived before sample command_sample; by this sample it is at most
+            # watchdog_samples periods old.
             self._latch(P.Flag.WATCHDOG, P.Fault.WATCHDOG)
             want = False
         if self.enabled and want and self.seq > 0 and not self._answered:

@@ -16,6 +16,7 @@ theta2              rad     pendulum angle, wrapped, 0 upright
 current             A       measured motor current
 extension           m       measured extension
 setpoint            A       current the device applied (after its safety rules)
+ack                 —       sequence number of the command in force at the device
 flags               —       telemetry status bits (``rip_env.hardware.protocol.Flag``)
 fault               —       fault code (``rip_env.hardware.protocol.Fault``)
 cmd_seq             —       sequence number of the command sent in this step
@@ -40,7 +41,7 @@ from typing import Any
 
 COLUMNS = (
     "host_time", "event", "seq", "device_time", "theta1", "theta2", "current", "extension",
-    "setpoint", "flags", "fault", "cmd_seq", "cmd_current", "cmd_extension", "rtt_us",
+    "setpoint", "ack", "flags", "fault", "cmd_seq", "cmd_current", "cmd_extension", "rtt_us",
     "response_us", "skipped", "note",
 )
 HEADER = "# rip-env hardware step log v1"
