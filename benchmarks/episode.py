@@ -28,7 +28,7 @@ from agents.base import Agent
 from agents.registry import AGENTS, make_agent
 from benchmarks import metrics
 from benchmarks.reference import REFERENCE_AGENT, ReferenceLQR
-from benchmarks.scenarios import get_scenario
+from benchmarks.scenarios import disturbance, get_scenario
 from rip_env import ENV_ID
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.params import PlantParams
@@ -177,6 +177,8 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
     agent = build_agent(spec.agent)
     obs, info = env.reset(seed=spec.seed, options=scenario.reset_options())
     agent.reset()
+    push = disturbance(scenario, n_max, dt)
+    pushed = bool(np.any(push))
 
     t = np.full(n_max, np.nan)
     theta1 = np.full(n_max, np.nan)
@@ -222,8 +224,11 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
                 code = phase_codes[p] = len(phase_names)
                 phase_names.append(p)
             phase[k] = code
+        a = np.asarray(action, dtype=np.float32).reshape(1)
+        if pushed:
+            a = a + np.float32(push[k])
         try:
-            obs, _, terminated, _, info = env.step(np.asarray(action, dtype=np.float32).reshape(1))
+            obs, _, terminated, _, info = env.step(a)
         except InvalidActionError as e:
             error = f"{type(e).__name__}: {e}"
             terminated = True

@@ -62,11 +62,13 @@ def timeseries_figure(
     if estimators:
         ax_s = axes[4]
         phase_colors = plt.get_cmap("Pastel1")
+        if longest is not None and longest.trajectory is not None:
+            tr = longest.trajectory
+            ax_s.plot(tr["t"], tr["sigma"][:, 1], color="k", lw=0.8, ls="--")
+            ax_s.plot(tr["t"], tr["sigma"][:, 2], color="0.4", lw=0.8, ls="--")
         for r in estimators:
             tr = r.trajectory or {}
             c = colors[r.spec.agent.name]
-            ax_s.plot(tr["t"], tr["sigma"][:, 1], color="k", lw=0.8, ls="--")
-            ax_s.plot(tr["t"], tr["sigma"][:, 2], color="0.4", lw=0.8, ls="--")
             ax_s.plot(tr["t"], tr["sigma_hat"][:, 1], color=c, lw=1.0, label=f"σ̂2 {r.spec.agent.name}")
             ax_s.plot(tr["t"], tr["sigma_hat"][:, 2], color=c, lw=1.0, ls=":", label=f"σ̂3 {r.spec.agent.name}")
         first = estimators[0]

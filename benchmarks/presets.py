@@ -3,10 +3,10 @@
 =========  ===========================================  =====  =======  ==================
 preset     scenarios                                    seeds  horizon  purpose
 =========  ===========================================  =====  =======  ==================
-default    the seven of the README                      10     20 s     the README table,
+default    the eight of the README                      10     20 s     the README table,
                                                                         < 5 min on 2 cores
-full       the seven plus ``unstable-long``             30     20 s     the complete grid
-tiny       the seven                                    1      2 s      tests, smoke runs
+full       the eight                                    30     20 s     the complete grid
+tiny       the eight                                    1      2 s      tests, smoke runs
 =========  ===========================================  =====  =======  ==================
 
 Every preset compares the same agents: the fixed nominal LQR, the self-tuning LQR, the PPO
@@ -25,7 +25,7 @@ AGENTS_COMPARED: tuple[str, ...] = ("fixed-lqr", "self-tuning", "ppo", "sac", "o
 BOUND_AGENTS: frozenset[str] = frozenset({"oracle-lqr"})
 """Agents that know the true σ: shown as an upper bound, not a competitor."""
 README_SCENARIOS: tuple[str, ...] = (
-    "nominal", "long", "ramp", "step", "periodic", "random-steps", "sensor-stress",
+    "nominal", "long", "ramp", "step", "periodic", "random-steps", "step-push", "sensor-stress",
 )
 
 
@@ -64,9 +64,7 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     "default": Preset("default", AGENTS_COMPARED, README_SCENARIOS, tuple(range(10)), 20.0),
-    "full": Preset(
-        "full", AGENTS_COMPARED, (*README_SCENARIOS, "unstable-long"), tuple(range(30)), 20.0
-    ),
+    "full": Preset("full", AGENTS_COMPARED, README_SCENARIOS, tuple(range(30)), 20.0),
     "tiny": Preset("tiny", AGENTS_COMPARED, README_SCENARIOS, (0,), 2.0),
 }
 

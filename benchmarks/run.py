@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Compare the project's agents on the extensible rotary pendulum.
 
-``python benchmarks/run.py`` runs the default preset (every agent × the seven README
+``python benchmarks/run.py`` runs the default preset (every agent × the eight README
 scenarios × 10 seeds, 20 s episodes), prints the comparison in markdown and writes into
 ``--out`` (default ``results/benchmark/``):
 

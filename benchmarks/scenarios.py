@@ -3,28 +3,35 @@
 Every scenario is a balance task starting near upright (θ1, θ2, θ̇1, θ̇2 ~ U(±0.05)) with the
 default realistic sensors (4096-count encoders, 0.02 A current noise, 0.01 A offset) unless
 it says otherwise. The extension follows its target through the drive's limits (0.2 m/s,
-1 m/s²), so a "step" takes about 2.7 s to travel 0.5 m. The lengths are chosen against the
+1 m/s²), so a "step" takes about 3.2 s to travel 0.6 m. The lengths are chosen against the
 nominal fixed gain (LQR at d = 0, Q = diag(1, 1, 100, 1), r = 1), whose slowest closed-loop
 pole pair has damping ζ = 0.17 at d = 0.40 m, 0.10 at 0.45 m, 0.035 at 0.50 m, and turns
 unstable at ≈ 0.53 m (linear model, continuous time; sampling, filters and sensor delay make
 it worse).
 
+Measured on this plant: a nominal gain that is linearly unstable at full stroke still keeps a
+pendulum that was extended *while balanced* up, in a small limit cycle (|θ2| ≈ 0.004 rad) that
+the arm's Coulomb friction holds; it falls when it starts at the long length with the initial
+error (``long``) or when pushed there (``step-push``). Hence the push scenario.
+
 ==============  ============================================================================
 name            what happens (default 20 s episodes)
 ==============  ============================================================================
 nominal         constant d = 0 m: the nominal length every LQR is designed for
-long            constant d = 0.50 m from the start: the nominal gain is barely damped there
-                (ζ ≈ 0.035); an adaptive agent starts with the wrong model
-ramp            slow ramp d = 0 → 0.56 m from t = 2 s over 12 s (0.047 m/s), then held:
-                crosses the nominal gain's stability limit while balanced
-step            fast step of the target 0 → 0.50 m at t = 5 s (the drive moves at its limit)
-periodic        sinusoid d = 0.30 ± 0.25 m, period 10 s: the length never settles
-random-steps    four targets drawn U(0, 0.55) m at t = 4, 8, 12, 16 s (drawn from the
-                episode's seed)
-sensor-stress   1024-count encoders, 0.10 A current noise, 0.05 A offset, one-sample
-                measurement delay, and a step 0 → 0.40 m at t = 5 s
-unstable-long   (full preset only) constant d = 0.58 m: the nominal gain is unstable, so an
+long            constant d = 0.58 m from the start: the nominal gain is unstable there, so an
                 agent that starts from it must identify faster than the pendulum falls
+ramp            slow ramp d = 0 → 0.60 m (full stroke) from t = 2 s over 12 s (0.05 m/s),
+                then held: crosses the nominal gain's stability limit while balanced
+step            fast step of the target 0 → 0.60 m at t = 5 s (the drive moves at its limit)
+periodic        sinusoid d = 0.30 ± 0.30 m, period 10 s: the length never settles and spends
+                a fifth of the time beyond the nominal gain's stability limit
+random-steps    four targets drawn U(0.1, 0.6) m at t = 4, 8, 12, 16 s (drawn from the
+                episode's seed)
+step-push       the step to 0.60 m at t = 2 s, then three 0.1 s pushes of +2, −2, +2 A added
+                to the command at t = 8, 12, 16 s (a tap on the arm): tests the damping at the
+                new length, which an extension made while balanced does not
+sensor-stress   1024-count encoders, 0.10 A current noise, 0.05 A offset, one-sample
+                measurement delay, and a step 0 → 0.50 m at t = 5 s
 ==============  ============================================================================
 """
 
@@ -33,6 +40,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from rip_env.errors import InvalidOptionError
 
@@ -49,6 +59,9 @@ class Scenario:
     description: str
     extension: Mapping[str, Any]
     sensors: Mapping[str, Any] = field(default_factory=dict)
+    pushes: tuple[tuple[float, float, float], ...] = ()
+    """Input disturbances (start s, duration s, current A) added to the agent's command,
+    like a tap on the arm; the agent sees them only through the measured current."""
 
     def reset_options(self) -> dict[str, Any]:
         """The ``options`` mapping for ``env.reset``."""
@@ -68,34 +81,40 @@ SCENARIOS: dict[str, Scenario] = {
         ),
         Scenario(
             "long",
-            "constant d = 0.50 m from the start (nominal gain damping ≈ 0.035)",
-            {"profile": "constant", "value": 0.50},
+            "constant d = 0.58 m from the start (nominal gain unstable)",
+            {"profile": "constant", "value": 0.58},
         ),
         Scenario(
             "ramp",
-            "slow ramp d = 0 → 0.56 m from t = 2 s over 12 s, then held",
-            {"profile": "ramp", "start": 0.0, "end": 0.56, "t0": 2.0, "duration": 12.0},
+            "slow ramp d = 0 → 0.60 m from t = 2 s over 12 s, then held",
+            {"profile": "ramp", "start": 0.0, "end": 0.60, "t0": 2.0, "duration": 12.0},
         ),
         Scenario(
             "step",
-            "fast step 0 → 0.50 m at t = 5 s (drive at its 0.2 m/s limit)",
-            {"profile": "step", "start": 0.0, "end": 0.50, "at": 5.0},
+            "fast step 0 → 0.60 m at t = 5 s (drive at its 0.2 m/s limit)",
+            {"profile": "step", "start": 0.0, "end": 0.60, "at": 5.0},
         ),
         Scenario(
             "periodic",
-            "sinusoid d = 0.30 ± 0.25 m, period 10 s",
-            {"profile": "sinusoid", "mean": 0.30, "amplitude": 0.25, "period": 10.0},
+            "sinusoid d = 0.30 ± 0.30 m, period 10 s",
+            {"profile": "sinusoid", "mean": 0.30, "amplitude": 0.30, "period": 10.0},
         ),
         Scenario(
             "random-steps",
-            "4 targets ~ U(0, 0.55) m at t = 4, 8, 12, 16 s (seeded)",
-            {"profile": "random_steps", "low": 0.0, "high": 0.55, "interval": 4.0, "count": 4,
+            "4 targets ~ U(0.1, 0.6) m at t = 4, 8, 12, 16 s (seeded)",
+            {"profile": "random_steps", "low": 0.1, "high": 0.60, "interval": 4.0, "count": 4,
              "start": 0.0},
         ),
         Scenario(
+            "step-push",
+            "step 0 → 0.60 m at t = 2 s, then 0.1 s pushes of +2, −2, +2 A at t = 8, 12, 16 s",
+            {"profile": "step", "start": 0.0, "end": 0.60, "at": 2.0},
+            pushes=((8.0, 0.1, 2.0), (12.0, 0.1, -2.0), (16.0, 0.1, 2.0)),
+        ),
+        Scenario(
             "sensor-stress",
-            "1024-count encoders, 0.10 A noise, 0.05 A offset, 1-sample delay; step 0 → 0.40 m at 5 s",
-            {"profile": "step", "start": 0.0, "end": 0.40, "at": 5.0},
+            "1024-count encoders, 0.10 A noise, 0.05 A offset, 1-sample delay; step 0 → 0.50 m at 5 s",
+            {"profile": "step", "start": 0.0, "end": 0.50, "at": 5.0},
             {
                 "arm_counts_per_rev": 1024,
                 "pendulum_counts_per_rev": 1024,
@@ -104,14 +123,22 @@ SCENARIOS: dict[str, Scenario] = {
                 "delay_samples": 1,
             },
         ),
-        Scenario(
-            "unstable-long",
-            "constant d = 0.58 m from the start (nominal gain unstable)",
-            {"profile": "constant", "value": 0.58},
-        ),
     )
 }
 """Every scenario by name, in the order the tables list them."""
+
+
+def disturbance(scenario: Scenario, n_steps: int, control_dt: float) -> NDArray[np.float64]:
+    """The push current [A] added to the command at each control step k = 0..n_steps−1.
+
+    Step k holds its command over [k·dt, (k+1)·dt); a push covers the steps whose start lies
+    in [start, start + duration).
+    """
+    w = np.zeros(n_steps)
+    t = np.arange(n_steps) * control_dt
+    for start, duration, current in scenario.pushes:
+        w[(t >= start - 1e-9) & (t < start + duration - 1e-9)] += current
+    return w
 
 
 def get_scenario(name: str) -> Scenario:

@@ -104,10 +104,18 @@ def test_results_do_not_depend_on_the_number_of_workers() -> None:
 
 
 def test_an_unstable_length_topples_the_nominal_reference() -> None:
-    # The nominal gain is unstable at d = 0.58 m (scenario docstring): the episode must end
-    # early and count as a failure, with the metrics over the time it was up.
-    r = run_episode(EpisodeSpec(0, AgentSpec(REFERENCE_AGENT, "sensors", 1e-3), "unstable-long", 0, 20.0))
+    # The nominal gain is unstable at d = 0.58 m (scenario docstring): with seed 0's initial
+    # error the episode ends early and counts as a failure, with the metrics over its time up.
+    r = run_episode(EpisodeSpec(0, AgentSpec(REFERENCE_AGENT, "sensors", 1e-3), "long", 0, 20.0))
     assert r.terminated and r.metrics["success"] == 0.0
     assert 0.0 < r.metrics["time_upright"] < 20.0
     assert r.metrics["time_upright"] == pytest.approx(r.n_steps * 1e-3)
     assert math.isfinite(r.metrics["ise_theta2"]) and r.metrics["peak_current"] > 0
+
+
+def test_pushes_cover_the_steps_that_start_inside_them() -> None:
+    from benchmarks.scenarios import Scenario, disturbance
+
+    s = Scenario("x", "", {"profile": "constant", "value": 0.0},
+                 pushes=((0.002, 0.003, 2.0), (0.004, 0.002, -0.5)))
+    np.testing.assert_allclose(disturbance(s, 8, 1e-3), [0, 0, 2.0, 2.0, 1.5, -0.5, 0, 0])
