@@ -1,0 +1,148 @@
+"""Policy inference speed: ``PolicyAgent.predict`` (numpy export) against SB3's ``model.predict``.
+
+Both run in this process on the same observations, recorded from a nominal episode of the
+shipped policy itself, so the ratio does not depend on the machine's speed. Rows:
+
+- ``<algo> PolicyAgent.predict @10ms state``: the agent at its own period (env observation
+  passed straight to the exported network).
+- ``<algo> PolicyAgent.predict @1ms sensors``: the agent on a 1 kHz env (forms its own
+  observation every 10th call, holds the command in between), per call.
+- ``<algo> SB3 model.predict``: the baseline, one observation per call, deterministic.
+
+Run ``python benchmarks/perf_policy.py [--quick]``; ``benchmarks/perf.py`` imports ``run``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from typing import Any
+
+import numpy as np
+
+BUDGET_US = 1000.0
+"""The 1 kHz control budget [µs]."""
+
+
+def _times_us(fn: Any, inputs: list[Any], repeats: int) -> np.ndarray:
+    """Per-call wall times [µs] of ``fn(x)`` over ``inputs``, ``repeats`` passes after a warm-up."""
+    for x in inputs[: min(len(inputs), 200)]:
+        fn(x)
+    out = np.empty(repeats * len(inputs))
+    clock = time.perf_counter_ns
+    k = 0
+    for _ in range(repeats):
+        for x in inputs:
+            t0 = clock()
+            fn(x)
+            out[k] = clock() - t0
+            k += 1
+    return out / 1e3
+
+
+def _row(name: str, t_us: np.ndarray, baseline_median: float | None, **extra: Any) -> dict[str, Any]:
+    med = float(np.median(t_us))
+    row: dict[str, Any] = {
+        "name": name,
+        "median_us": round(med, 2),
+        "p99_us": round(float(np.percentile(t_us, 99)), 2),
+        "calls": int(t_us.size),
+        "budget_fraction": round(med / BUDGET_US, 4),
+    }
+    if baseline_median is not None:
+        row["speedup_vs_sb3"] = round(baseline_median / med, 1)
+    row.update(extra)
+    return row
+
+
+def _observations(algo: str, n: int) -> list[np.ndarray]:
+    """n observations of a nominal 10 ms episode run by the shipped agent (raw 'state' layout)."""
+    import gymnasium as gym
+
+    import rip_env
+    from agents.policy import MODELS_DIR, load_agent
+
+    agent = load_agent(MODELS_DIR / algo, obs_mode="state", control_dt=0.01)
+    env = gym.make(rip_env.ENV_ID, control_dt=0.01, max_episode_steps=n)
+    obs, _ = env.reset(seed=0)
+    out = []
+    for _ in range(n):
+        out.append(obs.copy())
+        obs, _, terminated, truncated, _ = env.step(agent.predict(obs)[0])
+        if terminated or truncated:
+            obs, _ = env.reset()
+    env.close()
+    return out
+
+
+def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
+    """Median and p99 per-call latency [µs] of each path, with the speed-up over SB3's predict.
+
+    ``repeats`` passes over the recorded observations (1000 of them, 200 with ``quick``; SB3's
+    predict gets a tenth of the passes' calls, at least 200, as it is ~100× slower). Each
+    ``PolicyAgent`` row also reports ``max_abs_diff_A``, the largest difference from SB3's
+    action over the recorded observations.
+    """
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    from agents.policy import MODELS_DIR, load_agent, load_metadata
+
+    torch.set_num_threads(1)
+    n = 200 if quick else 1000
+    rows: list[dict[str, Any]] = []
+    for algo, cls in (("ppo", PPO), ("sac", SAC)):
+        zip_path = MODELS_DIR / f"{algo}.zip"
+        if not zip_path.exists():
+            continue
+        model = cls.load(zip_path, device="cpu")
+        scale = np.asarray(load_metadata(MODELS_DIR / algo)["obs_scale"], dtype=np.float32)
+        obs = _observations(algo, n)
+        scaled = [o * scale for o in obs]
+
+        def sb3(x: np.ndarray, model: Any = model) -> Any:
+            return model.predict(x, deterministic=True)
+
+        sb3_inputs = scaled[: max(200, n // 10)]
+        t_sb3 = _times_us(sb3, sb3_inputs, max(1, repeats // 2))
+        base = float(np.median(t_sb3))
+
+        agent = load_agent(MODELS_DIR / algo, obs_mode="state", control_dt=0.01)
+        ref = np.array([sb3(x)[0][0] for x in scaled])
+        got = np.array([agent.predict(o)[0][0] for o in obs])
+        diff = float(np.max(np.abs(got - ref)))
+        t_fast = _times_us(agent.predict, obs, repeats)
+
+        agent_1ms = load_agent(MODELS_DIR / algo, obs_mode="sensors", control_dt=0.001)
+        sensors = [np.array([o[0], o[2], o[5], o[4]], dtype=np.float32) for o in obs]
+        t_1ms = _times_us(agent_1ms.predict, sensors, repeats)
+
+        rows.append(_row(f"{algo} PolicyAgent.predict @10ms state", t_fast, base, max_abs_diff_A=diff))
+        rows.append(_row(f"{algo} PolicyAgent.predict @1ms sensors (per call)", t_1ms, base))
+        rows.append(_row(f"{algo} SB3 model.predict", t_sb3, None))
+    return rows
+
+
+def main() -> None:
+    """Print the rows of ``run`` as a markdown table and as JSON lines."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    p = argparse.ArgumentParser(description="PolicyAgent.predict vs SB3 model.predict")
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--repeats", type=int, default=5)
+    args = p.parse_args()
+    rows = run(repeats=args.repeats, quick=args.quick)
+    print("| path | median µs | p99 µs | ×faster than SB3 | max |Δa| A |")
+    print("|---|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| {r['name']} | {r['median_us']} | {r['p99_us']} | {r.get('speedup_vs_sb3', '')} "
+            f"| {r.get('max_abs_diff_A', '')} |"
+        )
+    for r in rows:
+        print(json.dumps(r))
+
+
+if __name__ == "__main__":
+    main()
