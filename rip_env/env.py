@@ -153,7 +153,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
     ## Info
     Every step: ``time`` [s], ``extension_target`` [m]. Simulated backend also: ``sigma`` (true
     σ at the true extension, shape (6,)), ``extension`` (true d [m]), ``extension_rate`` [m/s],
-    ``state`` (true [θ1, θ̇1, θ2, θ̇2]) and ``current`` (true motor current [A]).
+    ``state`` (true [θ1, θ̇1, θ2, θ̇2]) and ``current`` (true motor current [A]). Hardware
+    backend instead: ``flags`` (device status bits) and ``link`` (fault counters of the bridge,
+    ``docs/hardware.md``).
 
     ## Version history
     - v0: initial release.
@@ -405,6 +407,10 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             info["current"] = truth.current
         else:
             info["flags"] = m.flags
+            # A hardware backend adds its link counters (docs/hardware.md).
+            extra = getattr(self._backend, "step_info", None)
+            if extra is not None:
+                info.update(extra())
         return info
 
     @staticmethod
