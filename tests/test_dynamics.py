@@ -10,6 +10,7 @@ closed-form actuator responses.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -140,7 +141,11 @@ def test_power_balance_pointwise_at_random_states() -> None:
 
 
 def _simulate_power(
-    p: PlantParams, x0: tuple[float, ...], current: callable, target: callable, seconds: float,
+    p: PlantParams,
+    x0: tuple[float, ...],
+    current: Callable[[float], float],
+    target: Callable[[float], float],
+    seconds: float,
     d0: float = 0.0,
 ) -> dict[str, float]:
     """Step the plant with ``advance`` (one physics step per call, the command held over it)
@@ -186,7 +191,7 @@ def _simulate_power(
     ids=["constant", "sinusoid"],
 )
 @pytest.mark.parametrize("extension", [0.0, 0.45])
-def test_power_balance_with_friction_and_input(current: callable, extension: float) -> None:
+def test_power_balance_with_friction_and_input(current: Callable[[float], float], extension: float) -> None:
     """E(T) - E(0) = ∫(i θ̇1 - σ4θ̇1² - σ5θ̇2² - σ6|θ̇1|) dt within 1e-5 of the work scale
     over 5 s (trapezoid error for the friction power at 1 ms is ~1e-7 of it)."""
     r = _simulate_power(PlantParams(), (0.0, 0.5, 2.0, -1.0), current, lambda t: extension, 5.0, extension)
