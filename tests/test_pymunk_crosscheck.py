@@ -138,11 +138,14 @@ SCENARIOS = {
 }
 
 
+Runs = dict[tuple[str, float], dict[str, np.ndarray]]
+
+
 @pytest.fixture(scope="module")
-def runs() -> dict[tuple[str, float], dict[str, object]]:
+def runs() -> Runs:
     """Every scenario with and without pendulum friction: plant, plant without h, and pymunk
     at 0.1 ms and 0.05 ms."""
-    out: dict[tuple[str, float], dict[str, object]] = {}
+    out: Runs = {}
     for name, (th0, w0, target) in SCENARIOS.items():
         for b2 in (0.0, PlantParams().pendulum_viscous):
             p = PlantParams().replace(pendulum_viscous=b2)
@@ -152,7 +155,7 @@ def runs() -> dict[tuple[str, float], dict[str, object]]:
                 "ref": ref,
                 "no_h": no_h,
                 "steps": steps,
-                "w1": w1,
+                "w1": np.array(w1),
                 "pm10": pymunk_trajectory(p, th0, w0, steps, 10),
                 "pm20": pymunk_trajectory(p, th0, w0, steps, 20),
             }
@@ -163,7 +166,7 @@ CASES = [(name, b2) for name in SCENARIOS for b2 in (0.0, PlantParams().pendulum
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{n}-b2={b}" for n, b in CASES])
-def test_scenario_really_moves_the_extension_and_holds_the_arm(runs, case) -> None:
+def test_scenario_really_moves_the_extension_and_holds_the_arm(runs: Runs, case: tuple[str, float]) -> None:
     r = runs[case]
     steps = r["steps"]
     assert np.ptp(steps[:, 0]) > 0.3  # metres of travel
@@ -172,7 +175,7 @@ def test_scenario_really_moves_the_extension_and_holds_the_arm(runs, case) -> No
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{n}-b2={b}" for n, b in CASES])
-def test_pymunk_follows_the_plant(runs, case) -> None:
+def test_pymunk_follows_the_plant(runs: Runs, case: tuple[str, float]) -> None:
     r = runs[case]
     err = np.max(np.abs(r["pm10"] - r["ref"]))
     print(f"{case}: max |θ2 pymunk(0.1 ms) - plant| = {err:.3e} rad")
@@ -180,7 +183,7 @@ def test_pymunk_follows_the_plant(runs, case) -> None:
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{n}-b2={b}" for n, b in CASES])
-def test_pymunk_error_is_its_first_order_discretization(runs, case) -> None:
+def test_pymunk_error_is_its_first_order_discretization(runs: Runs, case: tuple[str, float]) -> None:
     """Halving pymunk's step halves the difference, and the extrapolation removes it: the
     residual is pymunk's Euler error, not a difference between the models."""
     r = runs[case]
@@ -193,7 +196,7 @@ def test_pymunk_error_is_its_first_order_discretization(runs, case) -> None:
 
 
 @pytest.mark.parametrize("case", CASES, ids=[f"{n}-b2={b}" for n, b in CASES])
-def test_crosscheck_detects_missing_extension_terms(runs, case) -> None:
+def test_crosscheck_detects_missing_extension_terms(runs: Runs, case: tuple[str, float]) -> None:
     """Without h the plant leaves pymunk by far more than the tolerance."""
     r = runs[case]
     gap = np.max(np.abs(r["pm10"] - r["no_h"]))
