@@ -1,16 +1,17 @@
 """Fused simulation kernels: one control period of the plant, for one env and for N envs.
 
 Nothing here is new physics or new task logic. ``sim_step`` chains the plant kernel
-(``rip_env.dynamics.advance``) and the sensor kernel (``rip_env.sensors.measure``) that the
-simulated backend runs each control period; ``batch_step`` runs, for every env of a vector
-env, the extension profile (``rip_env.extension.profile_value``), ``sim_step`` and the task
-kernel (``rip_env.task.evaluate``), the same calls the single env makes through its backend.
-Fusing them into one compiled call per step is what makes the simulator fast: the Python
-overhead of a call is paid once per step instead of once per kernel.
+(``rip_env.dynamics.advance``) and ``sense`` (the sensor kernel ``rip_env.sensors.measure``
+plus the one-sample delay), which the simulated backend runs each control period;
+``batch_step`` runs, for every env of a vector env, the extension profile
+(``rip_env.extension.profile_value``), ``advance``, ``sense`` and the task kernel
+(``rip_env.task.evaluate``): the same calls, in the same order per env, that the single env
+makes through its backend. Fusing them into one compiled call per step is what makes the
+simulator fast: the Python overhead of a call is paid once per step, not once per kernel.
 
-All kernels are numba ``njit(cache=True)``; ``batch_step_parallel`` is the same loop as
-``batch_step`` compiled with ``parallel=True`` (``prange`` over envs, each env independent, so
-the results do not depend on the thread count; ``NUMBA_NUM_THREADS`` sets it). With
+All kernels are numba ``njit(cache=True)``; ``batch_step_parallel`` is the same loop compiled
+with ``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so
+the results do not depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
 ``NUMBA_DISABLE_JIT=1`` everything runs as Python with the same results, only slower;
 ``kernel.py_func`` is the uncompiled reference path that tests compare against.
 
@@ -51,6 +52,42 @@ from rip_env.sensors import measure
 from rip_env.task import evaluate
 
 _jit = numba.njit(cache=True, nogil=True)
+# The small kernels of the batch loop are inlined into it at numba's IR level: a call that
+# passes array views costs more than these kernels' work (refcounts, exploded structures).
+_jit_inline = numba.njit(cache=True, nogil=True, inline="always")
+
+BLOCK = 64
+"""Envs per block of the batch kernels: small enough for the block's scratch to stay in L1."""
+
+
+@_jit_inline
+def sense(
+    sc: NDArray[np.float64],
+    x: NDArray[np.float64],
+    ext: NDArray[np.float64],
+    current: float,
+    noise: NDArray[np.float64],
+    noise_index: int,
+    out: NDArray[np.float64],
+    held: NDArray[np.float64],
+    delay: bool,
+) -> tuple[float, float, float, float]:
+    """Sample the sensors of one plant and return what reaches the host.
+
+    Measures the true state x = [θ1, θ̇1, θ2, θ̇2], current [A] and extension ext[0] [m]
+    with the standard-normal draw ``noise[noise_index]`` into ``out`` = [θ1, θ2, i, d]
+    (``rip_env.sensors.measure``); with ``delay`` the previous sample is moved to ``held``
+    first and reported instead. Returns the reported (θ1 rad, θ2 rad, i A, d m).
+    """
+    # Element-wise copies, not held[:] = out: this runs once per env and step, and numba's
+    # slice assignment costs several times the measurement itself.
+    if delay:
+        h0, h1, h2, h3 = out[0], out[1], out[2], out[3]
+        held[0], held[1], held[2], held[3] = h0, h1, h2, h3
+        measure(sc, x, current, ext[0], noise[noise_index], out)
+        return h0, h1, h2, h3
+    measure(sc, x, current, ext[0], noise[noise_index], out)
+    return out[0], out[1], out[2], out[3]
 
 
 @_jit
@@ -73,23 +110,18 @@ def sim_step(
     """One control period of one simulated plant and its sensors.
 
     Advances x = [θ1, θ̇1, θ2, θ̇2] and ext = [d, ḋ, d̈] in place by ``n_sub`` RK4 steps of
-    h [s] with the command i_cmd [A] held (``rip_env.dynamics.advance``), then samples the
-    sensors with the draw ``noise[noise_index]`` into ``out`` = [θ1, θ2, i, d]; with ``delay``
-    the previous sample is kept in ``held`` and reported instead.
+    h [s] with the command i_cmd [A] held (``rip_env.dynamics.advance``), then ``sense``.
 
     Returns
     -------
     (true current A, reported θ1 rad, θ2 rad, i A, d m)
     """
     current = advance(c, x, ext, current, i_cmd, d_target, h, n_sub)
-    if delay:
-        held[:] = out
-    measure(sc, x, current, ext[0], noise[noise_index], out)
-    o = held if delay else out
-    return current, o[0], o[1], o[2], o[3]
+    m0, m1, m2, m3 = sense(sc, x, ext, current, noise, noise_index, out, held, delay)
+    return current, m0, m1, m2, m3
 
 
-@_jit
+@_jit_inline
 def sigma_at(c: NDArray[np.float64], d: float, out: NDArray[np.float64]) -> None:
     """Write σ at extension d [m] into ``out`` (length 6), from the plant coefficients ``c``.
 
@@ -114,84 +146,16 @@ def first_nonfinite(a: NDArray[np.floating]) -> int:
     return -1
 
 
-@_jit
-def env_step(
-    k: int,
-    actions: NDArray[np.floating],
-    c: NDArray[np.float64],
-    sc: NDArray[np.float64],
-    x: NDArray[np.float64],
-    ext: NDArray[np.float64],
-    current: NDArray[np.float64],
-    steps: NDArray[np.int64],
-    noise: NDArray[np.float64],
-    noise_index: NDArray[np.int64],
-    out: NDArray[np.float64],
-    held: NDArray[np.float64],
-    delay: NDArray[np.bool_],
-    times: NDArray[np.float64],
-    values: NDArray[np.float64],
-    n_points: NDArray[np.int64],
-    wave: NDArray[np.float64],
-    h: float,
-    n_sub: int,
-    control_dt: float,
-    max_steps: int,
-    cfg: NDArray[np.float64],
-    last: NDArray[np.float64],
-    obs: NDArray[np.float32],
-    rew: NDArray[np.float64],
-    term: NDArray[np.bool_],
-    trunc: NDArray[np.bool_],
-    info: NDArray[np.float64],
-) -> None:
-    """One control period of env ``k`` of a batch (array layout in the module docstring).
-
-    The same sequence as ``RotaryPendulumExtensibleEnv.step`` with the simulated backend:
-    saturate the command, evaluate the extension target at the previous sample time, run
-    ``sim_step``, then ``rip_env.task.evaluate`` against the last reported measurement.
-    Writes obs[k], rew[k], term[k], trunc[k] (``steps >= max_steps``; never when
-    ``max_steps <= 0``) and info[k] = [time s, target m, σ (6), d m, ḋ m/s, x (4), i A].
-    """
-    imax = c[k, K_IMAX]
-    u = min(max(np.float64(actions[k, 0]), -imax), imax)
-    n = n_points[k]
-    target = profile_value(
-        times[k, :n], values[k, :n], wave[k, 0], wave[k, 1], wave[k, 2], steps[k] * control_dt
-    )
-    cur, m0, m1, m2, m3 = sim_step(
-        c[k], sc[k], x[k], ext[k], current[k], u, target, h, n_sub,
-        noise[k], noise_index[k], out[k], held[k], delay[k],
-    )
-    current[k] = cur
-    noise_index[k] += 1
-    steps[k] += 1
-    r, done = evaluate(cfg[k], last[k, 0], last[k, 1], m0, m1, m2, m3, u, obs[k])
-    last[k, 0] = m0
-    last[k, 1] = m1
-    last[k, 2] = m2
-    last[k, 3] = m3
-    rew[k] = r
-    term[k] = done
-    trunc[k] = max_steps > 0 and steps[k] >= max_steps
-    row = info[k]
-    row[0] = steps[k] * control_dt
-    row[1] = target
-    sigma_at(c[k], ext[k, 0], row[2:8])
-    row[8] = ext[k, 0]
-    row[9] = ext[k, 1]
-    row[10:14] = x[k]
-    row[14] = cur
-
-
 N_INFO = 15
-"""Columns of the ``info`` array of ``env_step``."""
+"""Columns of the batch ``info`` array: [time s, target m, σ (6), d m, ḋ m/s, x (4), i A]."""
 
 
-@_jit
-def batch_step(
+@_jit_inline
+def step_block(
+    lo: int,
+    hi: int,
     active: NDArray[np.bool_],
-    actions: NDArray[np.floating],
+    actions: NDArray[np.float64],
     c: NDArray[np.float64],
     sc: NDArray[np.float64],
     x: NDArray[np.float64],
@@ -219,31 +183,70 @@ def batch_step(
     trunc: NDArray[np.bool_],
     info: NDArray[np.float64],
 ) -> tuple[int, int]:
-    """``env_step`` for every env k with ``active[k]``, one env after the other.
+    """One control period of the active envs lo <= k < hi (array layout: module docstring).
 
-    Returns (envs done, envs whose noise block is used up). Inactive envs (being reset this
-    step) are left untouched.
+    Per env, the sequence of ``RotaryPendulumExtensibleEnv.step`` with the simulated backend:
+    saturate the command, evaluate the extension target at the previous sample time, advance
+    the plant, ``sense``, then ``rip_env.task.evaluate`` against the last reported
+    measurement. It runs as three passes over the block (targets, plants, sensors and task)
+    rather than env by env: each pass's envs are independent, so the CPU overlaps them instead
+    of waiting on one env's long chain of dependent operations at a time; the order of the
+    operations of each env, hence every result, is the same.
+
+    Writes obs[k], rew[k], term[k], trunc[k] (``steps >= max_steps``; never when
+    ``max_steps <= 0``) and info[k] (``N_INFO`` columns). Returns (envs done, envs whose
+    noise block is used up).
     """
+    u = np.empty(hi - lo)
+    for k in range(lo, hi):
+        if active[k]:
+            imax = c[k, K_IMAX]
+            u[k - lo] = min(max(actions[k, 0], -imax), imax)
+            n = n_points[k]
+            info[k, 1] = profile_value(
+                times[k, :n], values[k, :n], wave[k, 0], wave[k, 1], wave[k, 2],
+                steps[k] * control_dt,
+            )
+    for k in range(lo, hi):
+        if active[k]:
+            current[k] = advance(c[k], x[k], ext[k], current[k], u[k - lo], info[k, 1], h, n_sub)
     n_done = 0
     n_refill = 0
-    for k in range(x.shape[0]):
+    for k in range(lo, hi):
         if active[k]:
-            env_step(
-                k, actions, c, sc, x, ext, current, steps, noise, noise_index, out, held,
-                delay, times, values, n_points, wave, h, n_sub, control_dt, max_steps, cfg,
-                last, obs, rew, term, trunc, info,
+            m0, m1, m2, m3 = sense(
+                sc[k], x[k], ext[k], current[k], noise[k], noise_index[k], out[k], held[k],
+                delay[k],
             )
-            if term[k] or trunc[k]:
+            noise_index[k] += 1
+            steps[k] += 1
+            r, done = evaluate(cfg[k], last[k, 0], last[k, 1], m0, m1, m2, m3, u[k - lo], obs[k])
+            last[k, 0] = m0
+            last[k, 1] = m1
+            last[k, 2] = m2
+            last[k, 3] = m3
+            rew[k] = r
+            term[k] = done
+            trunc[k] = max_steps > 0 and steps[k] >= max_steps
+            # Element by element: slice views cost more than the writes here.
+            info[k, 0] = steps[k] * control_dt
+            sigma_at(c[k], ext[k, 0], info[k, 2:8])
+            info[k, 8] = ext[k, 0]
+            info[k, 9] = ext[k, 1]
+            for j in range(4):
+                info[k, 10 + j] = x[k, j]
+            info[k, 14] = current[k]
+            if done or trunc[k]:
                 n_done += 1
             if noise_index[k] == noise.shape[1]:
                 n_refill += 1
     return n_done, n_refill
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def batch_step_parallel(
+@_jit
+def batch_step(
     active: NDArray[np.bool_],
-    actions: NDArray[np.floating],
+    actions: NDArray[np.float64],
     c: NDArray[np.float64],
     sc: NDArray[np.float64],
     x: NDArray[np.float64],
@@ -271,22 +274,72 @@ def batch_step_parallel(
     trunc: NDArray[np.bool_],
     info: NDArray[np.float64],
 ) -> tuple[int, int]:
-    """``batch_step`` with the env loop spread over numba's threads (``prange``).
+    """``step_block`` over all N envs, block after block (``actions`` (N, 1) float64).
+
+    Returns (envs done, envs whose noise block is used up). Inactive envs (being reset this
+    step) are left untouched.
+    """
+    n = x.shape[0]
+    n_done = 0
+    n_refill = 0
+    for b in range((n + BLOCK - 1) // BLOCK):
+        lo = b * BLOCK
+        done, refill = step_block(
+            lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
+            noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+            control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
+        )
+        n_done += done
+        n_refill += refill
+    return n_done, n_refill
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def batch_step_parallel(
+    active: NDArray[np.bool_],
+    actions: NDArray[np.float64],
+    c: NDArray[np.float64],
+    sc: NDArray[np.float64],
+    x: NDArray[np.float64],
+    ext: NDArray[np.float64],
+    current: NDArray[np.float64],
+    steps: NDArray[np.int64],
+    noise: NDArray[np.float64],
+    noise_index: NDArray[np.int64],
+    out: NDArray[np.float64],
+    held: NDArray[np.float64],
+    delay: NDArray[np.bool_],
+    times: NDArray[np.float64],
+    values: NDArray[np.float64],
+    n_points: NDArray[np.int64],
+    wave: NDArray[np.float64],
+    h: float,
+    n_sub: int,
+    control_dt: float,
+    max_steps: int,
+    cfg: NDArray[np.float64],
+    last: NDArray[np.float64],
+    obs: NDArray[np.float32],
+    rew: NDArray[np.float64],
+    term: NDArray[np.bool_],
+    trunc: NDArray[np.bool_],
+    info: NDArray[np.float64],
+) -> tuple[int, int]:
+    """``batch_step`` with the blocks spread over numba's threads (``prange``).
 
     A separate function rather than a second compilation of ``batch_step``: numba's cache
     keys entries by function and signature, not by the ``parallel`` flag.
     """
+    n = x.shape[0]
     n_done = 0
     n_refill = 0
-    for k in numba.prange(x.shape[0]):
-        if active[k]:
-            env_step(
-                k, actions, c, sc, x, ext, current, steps, noise, noise_index, out, held,
-                delay, times, values, n_points, wave, h, n_sub, control_dt, max_steps, cfg,
-                last, obs, rew, term, trunc, info,
-            )
-            if term[k] or trunc[k]:
-                n_done += 1
-            if noise_index[k] == noise.shape[1]:
-                n_refill += 1
+    for b in numba.prange((n + BLOCK - 1) // BLOCK):
+        lo = b * BLOCK
+        done, refill = step_block(
+            lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
+            noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+            control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
+        )
+        n_done += done
+        n_refill += refill
     return n_done, n_refill

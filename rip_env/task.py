@@ -33,7 +33,9 @@ from rip_env.sensors import wrap_angle
 T_DT, T_W1, T_W2, T_WI, T_THETA2_LIMIT, T_ARM_TRAVEL, T_BALANCE, T_STATE_OBS = range(8)
 N_TASK_COEFFS = 8
 
-_jit = numba.njit(cache=True, nogil=True)
+# inline="always" inlines the kernels into compiled callers (the vector env's batch loop),
+# where a call would cost more than their work; called from Python they are ordinary kernels.
+_jit = numba.njit(cache=True, nogil=True, inline="always")
 
 
 def task_config(

@@ -50,7 +50,7 @@ from rip_env.task import N_TASK_COEFFS
 
 _PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
 
-# Columns of the per-step info array (rip_env.core.env_step) and the info key of each.
+# Columns of the per-step info array (rip_env.core.step_block) and the info key of each.
 _INFO_COLUMNS: tuple[tuple[str, slice | int], ...] = (
     ("time", 0),
     ("extension_target", 1),
