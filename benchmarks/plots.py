@@ -128,9 +128,11 @@ def metrics_figure(
         if log:
             ax.set_yscale("log")
         ax.grid(True, axis="y", alpha=0.3)
-    axes.flat[0].legend(fontsize=7, ncol=2)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(agents), fontsize=8,
+               bbox_to_anchor=(0.5, 0.955), frameon=False)
     fig.suptitle("benchmark metrics by scenario († knows the true σ: an upper bound)", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.93))
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
