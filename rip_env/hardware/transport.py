@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import select
 import socket
+import time
 
 import serial
 
@@ -30,17 +31,19 @@ class Transport:
     baudrate
         Line rate [bit/s] for a real UART (ignored by USB CDC, ptys and sockets).
     write_timeout
-        Longest a write may block [s] before ``DeviceTimeoutError``.
+        Longest a write may wait for room in the port's buffer [s] before ``DeviceTimeoutError``.
     """
 
     def __init__(self, url: str, baudrate: int = 921_600, write_timeout: float = 0.05) -> None:
         self.url = url
         try:
-            self._port = serial.serial_for_url(
-                url, baudrate=baudrate, timeout=0, write_timeout=write_timeout
-            )
+            # Both timeouts 0 (non-blocking): the waits are ours, in select, with our deadlines.
+            # pyserial's own write timeout also counts a stall after a complete write as a
+            # timeout, which a loaded machine turns into spurious failures.
+            self._port = serial.serial_for_url(url, baudrate=baudrate, timeout=0, write_timeout=0)
         except (serial.SerialException, OSError, ValueError) as e:
             raise DeviceDisconnectedError(f"could not open {url!r}: expected a reachable port, found {e}") from e
+        self._write_timeout = float(write_timeout)
         self._fd = self._port.fileno()
         if url.startswith("socket://"):
             # pyserial leaves Nagle's algorithm on; small frames would then wait for ACKs.
@@ -65,13 +68,20 @@ class Transport:
 
     def write(self, data: bytes) -> None:
         """Send ``data``, blocking at most ``write_timeout``."""
+        view = memoryview(data)
+        deadline = time.perf_counter() + self._write_timeout
         try:
-            self._port.write(data)
-        except serial.SerialTimeoutException as e:
-            raise DeviceTimeoutError(
-                f"{self.url}: expected the write of {len(data)} bytes to complete, found a write timeout"
-            ) from e
-        except (serial.SerialException, OSError) as e:
+            while view:
+                remaining = deadline - time.perf_counter()
+                _, ready, _ = select.select([], [self._fd], [], max(0.0, remaining))
+                if ready:
+                    view = view[self._port.write(view) or 0:]
+                if view and (not ready or remaining <= 0.0):
+                    raise DeviceTimeoutError(
+                        f"{self.url}: expected the write of {len(data)} bytes to complete within "
+                        f"{self._write_timeout} s, found {len(view)} bytes still waiting"
+                    )
+        except (serial.SerialException, OSError, ValueError) as e:
             raise DeviceDisconnectedError(f"{self.url}: expected a writable port, found {e}") from e
 
     def read(self, timeout: float) -> bytes:

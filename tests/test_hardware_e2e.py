@@ -1,0 +1,225 @@
+"""End to end: the env on ``backend="hardware"`` against the emulator in its own process.
+
+The balance runs (TCP and pty, 10 s of real time each) use the self-tuning agent through
+``agents.deploy``. The emulators here run with a 0.5 s watchdog so that scheduling stalls of a
+loaded CI machine do not trip it; the 20 ms default is tested in ``test_faults.py`` and
+``test_protocol.py``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import rip_env
+from rip_env.errors import InvalidOptionError
+from rip_env.hardware import protocol as P
+from rip_env.hardware.errors import ProtocolVersionError, UprightTimeoutError
+from rip_env.hardware.faults import EmulatorProcess, FaultProxy, emulator_process
+from rip_env.hardware.log import COLUMNS
+
+FAST = {"place": "emulator", "settle_time": 0.02}
+
+
+@pytest.fixture(scope="module")
+def emulator() -> Iterator[EmulatorProcess]:
+    with emulator_process("--tcp", "0", "--test-commands", "--seed", "7", "--watchdog-ms", "500") as e:
+        yield e
+
+
+@pytest.fixture(scope="module")
+def plain_emulator() -> Iterator[EmulatorProcess]:
+    """An emulator as a real device behaves: no test commands."""
+    with emulator_process("--tcp", "0", "--seed", "8", "--watchdog-ms", "500") as e:
+        yield e
+
+
+def _hw_env(url: str, tmp_path: Path, **kw: object) -> gym.Env:
+    return gym.make(rip_env.ENV_ID, backend="hardware", port=url, log_path=str(tmp_path / "log.csv"),
+                    **{**FAST, **kw})
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "sensors"])
+def test_spaces_equal_the_simulated_env(emulator: EmulatorProcess, tmp_path: Path, obs_mode: str) -> None:
+    sim = gym.make(rip_env.ENV_ID, obs_mode=obs_mode)
+    hw = _hw_env(emulator.url, tmp_path, obs_mode=obs_mode)
+    try:
+        assert hw.observation_space == sim.observation_space
+        assert hw.action_space == sim.action_space
+        assert hw.unwrapped.control_dt == sim.unwrapped.control_dt
+        obs, info0 = hw.reset(seed=1)
+        assert hw.observation_space.contains(obs)
+        assert info0["flags"] & P.Flag.ENABLED and info0["time"] == 0.0
+        for _ in range(50):
+            obs, _, terminated, truncated, info = hw.step(np.zeros(1, dtype=np.float32))
+            assert hw.observation_space.contains(obs)
+        assert not terminated and not truncated
+        # Device time advances one sample per step plus any frame superseded or lost.
+        l0, l1 = info0["link"], info["link"]
+        behind = (l1["skipped"] - l0["skipped"]) + (l1["dropped"] - l0["dropped"])
+        assert info["time"] == pytest.approx((50 + behind) * 1e-3)
+        assert set(info["link"]) >= {"crc_errors", "dropped", "duplicates", "late_commands"}
+    finally:
+        hw.close()
+        sim.close()
+
+
+def test_sim_only_reset_options_are_refused(emulator: EmulatorProcess, tmp_path: Path) -> None:
+    env = _hw_env(emulator.url, tmp_path)
+    try:
+        with pytest.raises(InvalidOptionError, match="only exist on the simulated backend"):
+            env.reset(options={"state": [0.0, 0.0, 0.1, 0.0]})
+        with pytest.raises(InvalidOptionError, match="only exist on the simulated backend"):
+            env.reset(options={"randomize": {"base_mass": (0.1, 0.2)}})
+    finally:
+        env.close()
+
+
+def test_control_period_must_be_a_multiple_of_the_sample_period(emulator: EmulatorProcess, tmp_path: Path) -> None:
+    with pytest.raises(InvalidOptionError, match="integer multiple of the device period"):
+        _hw_env(emulator.url, tmp_path, control_dt=1.5e-3)
+    env = _hw_env(emulator.url, tmp_path, control_dt=2e-3)
+    try:
+        env.reset(seed=0)
+        times = [env.step(np.zeros(1, dtype=np.float32))[4]["time"] for _ in range(20)]
+        # Every second device sample; a stalled host may skip one more now and then.
+        assert np.median(np.diff(times)) == pytest.approx(2e-3)
+    finally:
+        env.close()
+
+
+def test_step_log_has_a_row_per_step(emulator: EmulatorProcess, tmp_path: Path) -> None:
+    env = _hw_env(emulator.url, tmp_path)
+    env.reset(seed=0)
+    for _ in range(100):
+        env.step(np.array([0.5], dtype=np.float32))
+    env.close()
+    with open(tmp_path / "log.csv", newline="") as f:
+        assert f.readline().startswith("# rip-env hardware step log v1")
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == COLUMNS
+    steps = [r for r in rows if r["event"] == "step"]
+    assert len(steps) == 100
+    assert all(float(r["cmd_current"]) == pytest.approx(0.5) for r in steps)
+    assert [r["event"] for r in rows].count("reset") == 1
+
+
+def test_close_commands_zero_and_disable(emulator: EmulatorProcess, tmp_path: Path) -> None:
+    with FaultProxy(emulator.url) as proxy:
+        env = _hw_env(proxy.url, tmp_path)
+        env.reset(seed=0)
+        for _ in range(20):
+            env.step(np.array([2.0], dtype=np.float32))
+        env.close()
+        last = proxy.commands[-1][1]
+        assert last.mode == P.Mode.DISABLE and last.current == 0.0
+
+
+def test_host_clamps_the_command(emulator: EmulatorProcess, tmp_path: Path) -> None:
+    with FaultProxy(emulator.url) as proxy:
+        env = _hw_env(proxy.url, tmp_path)
+        backend = env.unwrapped._backend
+        backend.reset(np.random.default_rng(0), np.array([0.0, 0.0, 0.02, 0.0]), 0.0)
+        backend.step(55.0, 2.0)
+        env.close()
+        sent = [c for _, c in proxy.commands if c.mode == P.Mode.ENABLE][-1]
+        assert sent.current == 10.0 and sent.extension == pytest.approx(0.6)
+
+
+def test_keyboard_interrupt_zeroes_the_motor_and_closes_the_port(
+    emulator: EmulatorProcess, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    with FaultProxy(emulator.url) as proxy:
+        env = _hw_env(proxy.url, tmp_path)
+        env.reset(seed=0)
+        backend = env.unwrapped._backend
+        for _ in range(10):
+            env.step(np.array([1.0], dtype=np.float32))
+
+        def interrupted(timeout: float) -> bytes:
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(backend._tx, "read", interrupted)
+        with pytest.raises(KeyboardInterrupt):
+            env.step(np.array([1.0], dtype=np.float32))
+        assert backend._tx is None
+        import time
+
+        time.sleep(0.05)
+        last = proxy.commands[-1][1]
+        assert last.mode == P.Mode.DISABLE and last.current == 0.0
+        env.close()
+    with open(tmp_path / "log.csv", newline="") as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    assert rows[-1]["event"] == "fault" and "KeyboardInterrupt" in rows[-1]["note"]
+
+
+def test_protocol_version_mismatch_is_refused(tmp_path: Path) -> None:
+    with emulator_process("--tcp", "0", "--protocol-version", "2.0") as emu:
+        with pytest.raises(ProtocolVersionError, match=r"expected protocol major version 1 .* found .* 2\.0"):
+            _hw_env(emu.url, tmp_path)
+
+
+def test_emulator_placement_needs_test_commands(plain_emulator: EmulatorProcess, tmp_path: Path) -> None:
+    with pytest.raises(InvalidOptionError, match="--test-commands"):
+        _hw_env(plain_emulator.url, tmp_path)
+
+
+def test_operator_placement_times_out_when_nobody_places_it(plain_emulator: EmulatorProcess, tmp_path: Path) -> None:
+    env = _hw_env(plain_emulator.url, tmp_path, place="operator", reset_timeout=0.3)
+    try:
+        with pytest.raises(UprightTimeoutError, match=r"expected the pendulum upright"):
+            env.reset(seed=0)
+    finally:
+        env.close()
+
+
+def test_hanging_task_reset_waits_for_rest(plain_emulator: EmulatorProcess, tmp_path: Path) -> None:
+    env = _hw_env(plain_emulator.url, tmp_path, place="operator", task="hanging", obs_mode="sensors")
+    try:
+        obs, _ = env.reset(seed=0)
+        assert abs(abs(float(obs[1])) - math.pi) < 0.01
+        for _ in range(20):
+            obs, _, terminated, _, _ = env.step(np.zeros(1, dtype=np.float32))
+        assert not terminated
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_self_tuning_balances_10_s_over_tcp(emulator: EmulatorProcess, tmp_path: Path) -> None:
+    from agents.deploy import deploy
+
+    r = deploy("self-tuning", emulator.url, 10.0, place="emulator", log_path=str(tmp_path / "tcp.csv"),
+               backend_kwargs={"settle_time": 0.02})
+    assert r.ended_by == "time", r.error
+    assert r.wall_s >= 10.0
+    assert r.max_abs_theta2 < 0.2
+    assert r.device_s > 5.0
+
+
+@pytest.mark.slow
+def test_self_tuning_balances_10_s_over_a_pty(tmp_path: Path) -> None:
+    with emulator_process("--pty", "--test-commands", "--seed", "9", "--watchdog-ms", "500") as emu:
+        assert emu.url.startswith("/dev/")
+        out = tmp_path / "report.json"
+        p = subprocess.run(
+            [sys.executable, "-m", "agents.deploy", "--agent", "self-tuning", "--port", emu.url,
+             "--seconds", "10", "--place", "emulator", "--settle-time", "0.02",
+             "--log", str(tmp_path / "pty.csv"), "--json", str(out)],
+            capture_output=True, text=True, timeout=120, env=dict(os.environ, OPENBLAS_NUM_THREADS="1"),
+        )
+        assert p.returncode == 0, p.stdout + p.stderr
+    assert "deadline misses" in p.stdout and "device response" in p.stdout
+    r = json.loads(out.read_text())
+    assert r["ended_by"] == "time" and r["wall_s"] >= 10.0 and r["max_abs_theta2"] < 0.2
