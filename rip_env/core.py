@@ -9,8 +9,10 @@ plus the one-sample delay), which the simulated backend runs each control period
 makes through its backend. Fusing them into one compiled call per step is what makes the
 simulator fast: the Python overhead of a call is paid once per step, not once per kernel.
 
-All kernels are numba ``njit(cache=True)``; ``batch_step_parallel`` is the same loop compiled
-with ``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so
+The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``first_nonfinite``)
+are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
+modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them.
+``batch_step_parallel`` is the same loop as ``batch_step`` compiled with ``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so
 the results do not depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
 ``NUMBA_DISABLE_JIT=1`` everything runs as Python with the same results, only slower;
 ``kernel.py_func`` is the uncompiled reference path that tests compare against.
@@ -45,16 +47,20 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from typing import Any
+
+from rip_env import dynamics, extension, params, sensors, task
 from rip_env.dynamics import advance
 from rip_env.extension import profile_value
+from rip_env.jitcache import source_stamp
 from rip_env.params import K_IMAX, K_S1, K_S4, K_S5, K_S6, K_S20, K_S21, K_S22, K_S30, K_S31
 from rip_env.sensors import measure
-from rip_env.task import evaluate
+from rip_env.task import task_step
 
-_jit = numba.njit(cache=True, nogil=True)
 # The small kernels of the batch loop are inlined into it at numba's IR level: a call that
 # passes array views costs more than these kernels' work (refcounts, exploded structures).
-_jit_inline = numba.njit(cache=True, nogil=True, inline="always")
+# They are not cached on their own: their code is cached within the entry points.
+_jit_inline = numba.njit(nogil=True, inline="always")
 
 BLOCK = 64
 """Envs per block of the batch kernels: small enough for the block's scratch to stay in L1."""
@@ -90,37 +96,6 @@ def sense(
     return out[0], out[1], out[2], out[3]
 
 
-@_jit
-def sim_step(
-    c: NDArray[np.float64],
-    sc: NDArray[np.float64],
-    x: NDArray[np.float64],
-    ext: NDArray[np.float64],
-    current: float,
-    i_cmd: float,
-    d_target: float,
-    h: float,
-    n_sub: int,
-    noise: NDArray[np.float64],
-    noise_index: int,
-    out: NDArray[np.float64],
-    held: NDArray[np.float64],
-    delay: bool,
-) -> tuple[float, float, float, float, float]:
-    """One control period of one simulated plant and its sensors.
-
-    Advances x = [θ1, θ̇1, θ2, θ̇2] and ext = [d, ḋ, d̈] in place by ``n_sub`` RK4 steps of
-    h [s] with the command i_cmd [A] held (``rip_env.dynamics.advance``), then ``sense``.
-
-    Returns
-    -------
-    (true current A, reported θ1 rad, θ2 rad, i A, d m)
-    """
-    current = advance(c, x, ext, current, i_cmd, d_target, h, n_sub)
-    m0, m1, m2, m3 = sense(sc, x, ext, current, noise, noise_index, out, held, delay)
-    return current, m0, m1, m2, m3
-
-
 @_jit_inline
 def sigma_at(c: NDArray[np.float64], d: float, out: NDArray[np.float64]) -> None:
     """Write σ at extension d [m] into ``out`` (length 6), from the plant coefficients ``c``.
@@ -136,7 +111,7 @@ def sigma_at(c: NDArray[np.float64], d: float, out: NDArray[np.float64]) -> None
     out[5] = c[K_S6]
 
 
-@_jit
+@numba.njit(cache=True, nogil=True)
 def first_nonfinite(a: NDArray[np.floating]) -> int:
     """Index of the first NaN or infinite entry of a 2-D array in C order, or -1."""
     flat = a.reshape(-1)
@@ -220,7 +195,7 @@ def step_block(
             )
             noise_index[k] += 1
             steps[k] += 1
-            r, done = evaluate(cfg[k], last[k, 0], last[k, 1], m0, m1, m2, m3, u[k - lo], obs[k])
+            r, done = task_step(cfg[k], last[k, 0], last[k, 1], m0, m1, m2, m3, u[k - lo], obs[k])
             last[k, 0] = m0
             last[k, 1] = m1
             last[k, 2] = m2
@@ -243,103 +218,145 @@ def step_block(
     return n_done, n_refill
 
 
-@_jit
-def batch_step(
-    active: NDArray[np.bool_],
-    actions: NDArray[np.float64],
-    c: NDArray[np.float64],
-    sc: NDArray[np.float64],
-    x: NDArray[np.float64],
-    ext: NDArray[np.float64],
-    current: NDArray[np.float64],
-    steps: NDArray[np.int64],
-    noise: NDArray[np.float64],
-    noise_index: NDArray[np.int64],
-    out: NDArray[np.float64],
-    held: NDArray[np.float64],
-    delay: NDArray[np.bool_],
-    times: NDArray[np.float64],
-    values: NDArray[np.float64],
-    n_points: NDArray[np.int64],
-    wave: NDArray[np.float64],
-    h: float,
-    n_sub: int,
-    control_dt: float,
-    max_steps: int,
-    cfg: NDArray[np.float64],
-    last: NDArray[np.float64],
-    obs: NDArray[np.float32],
-    rew: NDArray[np.float64],
-    term: NDArray[np.bool_],
-    trunc: NDArray[np.bool_],
-    info: NDArray[np.float64],
-) -> tuple[int, int]:
-    """``step_block`` over all N envs, block after block (``actions`` (N, 1) float64).
+def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
+    """Build the cached kernels called from Python (``stamp``: see ``rip_env.jitcache``)."""
 
-    Returns (envs done, envs whose noise block is used up). Inactive envs (being reset this
-    step) are left untouched.
-    """
-    n = x.shape[0]
-    n_done = 0
-    n_refill = 0
-    for b in range((n + BLOCK - 1) // BLOCK):
-        lo = b * BLOCK
-        done, refill = step_block(
-            lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
-            noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
-            control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
-        )
-        n_done += done
-        n_refill += refill
-    return n_done, n_refill
+    @numba.njit(cache=True, nogil=True)
+    def sim_step(
+        c: NDArray[np.float64],
+        sc: NDArray[np.float64],
+        x: NDArray[np.float64],
+        ext: NDArray[np.float64],
+        current: float,
+        i_cmd: float,
+        d_target: float,
+        h: float,
+        n_sub: int,
+        noise: NDArray[np.float64],
+        noise_index: int,
+        out: NDArray[np.float64],
+        held: NDArray[np.float64],
+        delay: bool,
+    ) -> tuple[float, float, float, float, float]:
+        """One control period of one simulated plant and its sensors.
+
+        Advances x = [θ1, θ̇1, θ2, θ̇2] and ext = [d, ḋ, d̈] in place by ``n_sub`` RK4 steps of
+        h [s] with the command i_cmd [A] held (``rip_env.dynamics.advance``), then ``sense``.
+
+        Returns
+        -------
+        (true current A, reported θ1 rad, θ2 rad, i A, d m)
+        """
+        stamp  # noqa: B018  (part of numba's cache key)
+        current = advance(c, x, ext, current, i_cmd, d_target, h, n_sub)
+        m0, m1, m2, m3 = sense(sc, x, ext, current, noise, noise_index, out, held, delay)
+        return current, m0, m1, m2, m3
+
+    @numba.njit(cache=True, nogil=True)
+    def batch_step(
+        active: NDArray[np.bool_],
+        actions: NDArray[np.float64],
+        c: NDArray[np.float64],
+        sc: NDArray[np.float64],
+        x: NDArray[np.float64],
+        ext: NDArray[np.float64],
+        current: NDArray[np.float64],
+        steps: NDArray[np.int64],
+        noise: NDArray[np.float64],
+        noise_index: NDArray[np.int64],
+        out: NDArray[np.float64],
+        held: NDArray[np.float64],
+        delay: NDArray[np.bool_],
+        times: NDArray[np.float64],
+        values: NDArray[np.float64],
+        n_points: NDArray[np.int64],
+        wave: NDArray[np.float64],
+        h: float,
+        n_sub: int,
+        control_dt: float,
+        max_steps: int,
+        cfg: NDArray[np.float64],
+        last: NDArray[np.float64],
+        obs: NDArray[np.float32],
+        rew: NDArray[np.float64],
+        term: NDArray[np.bool_],
+        trunc: NDArray[np.bool_],
+        info: NDArray[np.float64],
+    ) -> tuple[int, int]:
+        """``step_block`` over all N envs, block after block (``actions`` (N, 1) float64).
+
+        Returns (envs done, envs whose noise block is used up). Inactive envs (being reset this
+        step) are left untouched.
+        """
+        stamp  # noqa: B018  (part of numba's cache key)
+        n = x.shape[0]
+        n_done = 0
+        n_refill = 0
+        for b in range((n + BLOCK - 1) // BLOCK):
+            lo = b * BLOCK
+            done, refill = step_block(
+                lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
+                noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+                control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
+            )
+            n_done += done
+            n_refill += refill
+        return n_done, n_refill
+
+    @numba.njit(cache=True, nogil=True, parallel=True)
+    def batch_step_parallel(
+        active: NDArray[np.bool_],
+        actions: NDArray[np.float64],
+        c: NDArray[np.float64],
+        sc: NDArray[np.float64],
+        x: NDArray[np.float64],
+        ext: NDArray[np.float64],
+        current: NDArray[np.float64],
+        steps: NDArray[np.int64],
+        noise: NDArray[np.float64],
+        noise_index: NDArray[np.int64],
+        out: NDArray[np.float64],
+        held: NDArray[np.float64],
+        delay: NDArray[np.bool_],
+        times: NDArray[np.float64],
+        values: NDArray[np.float64],
+        n_points: NDArray[np.int64],
+        wave: NDArray[np.float64],
+        h: float,
+        n_sub: int,
+        control_dt: float,
+        max_steps: int,
+        cfg: NDArray[np.float64],
+        last: NDArray[np.float64],
+        obs: NDArray[np.float32],
+        rew: NDArray[np.float64],
+        term: NDArray[np.bool_],
+        trunc: NDArray[np.bool_],
+        info: NDArray[np.float64],
+    ) -> tuple[int, int]:
+        """``batch_step`` with the blocks spread over numba's threads (``prange``).
+
+        A separate function rather than a second compilation of ``batch_step``: numba's cache
+        keys entries by function and signature, not by the ``parallel`` flag.
+        """
+        stamp  # noqa: B018  (part of numba's cache key)
+        n = x.shape[0]
+        n_done = 0
+        n_refill = 0
+        for b in numba.prange((n + BLOCK - 1) // BLOCK):
+            lo = b * BLOCK
+            done, refill = step_block(
+                lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
+                noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+                control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
+            )
+            n_done += done
+            n_refill += refill
+        return n_done, n_refill
+
+    return sim_step, batch_step, batch_step_parallel
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def batch_step_parallel(
-    active: NDArray[np.bool_],
-    actions: NDArray[np.float64],
-    c: NDArray[np.float64],
-    sc: NDArray[np.float64],
-    x: NDArray[np.float64],
-    ext: NDArray[np.float64],
-    current: NDArray[np.float64],
-    steps: NDArray[np.int64],
-    noise: NDArray[np.float64],
-    noise_index: NDArray[np.int64],
-    out: NDArray[np.float64],
-    held: NDArray[np.float64],
-    delay: NDArray[np.bool_],
-    times: NDArray[np.float64],
-    values: NDArray[np.float64],
-    n_points: NDArray[np.int64],
-    wave: NDArray[np.float64],
-    h: float,
-    n_sub: int,
-    control_dt: float,
-    max_steps: int,
-    cfg: NDArray[np.float64],
-    last: NDArray[np.float64],
-    obs: NDArray[np.float32],
-    rew: NDArray[np.float64],
-    term: NDArray[np.bool_],
-    trunc: NDArray[np.bool_],
-    info: NDArray[np.float64],
-) -> tuple[int, int]:
-    """``batch_step`` with the blocks spread over numba's threads (``prange``).
-
-    A separate function rather than a second compilation of ``batch_step``: numba's cache
-    keys entries by function and signature, not by the ``parallel`` flag.
-    """
-    n = x.shape[0]
-    n_done = 0
-    n_refill = 0
-    for b in numba.prange((n + BLOCK - 1) // BLOCK):
-        lo = b * BLOCK
-        done, refill = step_block(
-            lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
-            noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
-            control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
-        )
-        n_done += done
-        n_refill += refill
-    return n_done, n_refill
+sim_step, batch_step, batch_step_parallel = _entry_points(
+    source_stamp(dynamics, extension, params, sensors, task)
+)

@@ -3,9 +3,12 @@
 The single env (any backend, simulated or hardware), the vector env and the device emulator
 turn measurements into (observation, reward, terminated) with the compiled kernels of this
 module, so the task logic exists in one place. The kernels work on plain floats and on a small
-float64 configuration vector ``cfg`` (layout below, built by ``task_config``); they are numba
-``njit(cache=True)`` functions. With ``NUMBA_DISABLE_JIT=1`` the same code runs as Python with
-the same results (slower); ``kernel.py_func`` is that uncompiled reference path.
+float64 configuration vector ``cfg`` (layout below, built by ``task_config``). They are numba
+kernels: ``observation``, ``reward``, ``terminated`` and ``task_step`` are inlined into the
+compiled callers (the vector env's batch loop); ``evaluate`` and ``write_observation`` are
+their cached entry points for Python (the single env). With ``NUMBA_DISABLE_JIT=1`` the same
+code runs as Python with the same results (slower); ``kernel.py_func`` is the uncompiled
+reference path.
 
 A measurement is ``(θ1 rad, θ2 rad wrapped, i A, d m)`` as ``rip_env.backends.base.Measurement``
 reports it. The observation, reward and termination follow the env's class docstring:
@@ -23,19 +26,22 @@ state observation (1.0: 6-vector "state" mode, 0.0: 4-vector "sensors" mode)].
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from rip_env import sensors
+from rip_env.jitcache import source_stamp
 from rip_env.sensors import wrap_angle
 
 T_DT, T_W1, T_W2, T_WI, T_THETA2_LIMIT, T_ARM_TRAVEL, T_BALANCE, T_STATE_OBS = range(8)
 N_TASK_COEFFS = 8
 
-# inline="always" inlines the kernels into compiled callers (the vector env's batch loop),
-# where a call would cost more than their work; called from Python they are ordinary kernels.
-_jit = numba.njit(cache=True, nogil=True, inline="always")
+# Inlined into compiled callers, where a call would cost more than the kernels' work. Not
+# cached: their code is cached as part of the entry points below and of the batch loop.
+_inline = numba.njit(nogil=True, inline="always")
 
 
 def task_config(
@@ -71,8 +77,8 @@ def task_config(
     return cfg
 
 
-@_jit
-def write_observation(
+@_inline
+def observation(
     cfg: NDArray[np.float64],
     theta1: float,
     rate1: float,
@@ -100,7 +106,7 @@ def write_observation(
         obs[3] = extension
 
 
-@_jit
+@_inline
 def reward(cfg: NDArray[np.float64], theta1: float, theta2: float, u: float) -> float:
     """Per-step reward from the measured angles θ1, θ2 [rad] and the applied command u [A]."""
     if cfg[T_BALANCE] != 0.0:
@@ -111,7 +117,7 @@ def reward(cfg: NDArray[np.float64], theta1: float, theta2: float, u: float) -> 
     return cfg[T_DT] * (2.0 - min(cost, 1.0))
 
 
-@_jit
+@_inline
 def terminated(cfg: NDArray[np.float64], theta1: float, theta2: float) -> bool:
     """Whether the measured angles θ1, θ2 [rad] end the episode."""
     if abs(theta1) > cfg[T_ARM_TRAVEL]:
@@ -119,8 +125,8 @@ def terminated(cfg: NDArray[np.float64], theta1: float, theta2: float) -> bool:
     return cfg[T_BALANCE] != 0.0 and abs(theta2) > cfg[T_THETA2_LIMIT]
 
 
-@_jit
-def evaluate(
+@_inline
+def task_step(
     cfg: NDArray[np.float64],
     prev_theta1: float,
     prev_theta2: float,
@@ -140,5 +146,45 @@ def evaluate(
     dt = cfg[T_DT]
     rate1 = (theta1 - prev_theta1) / dt
     rate2 = wrap_angle(theta2 - prev_theta2) / dt
-    write_observation(cfg, theta1, rate1, theta2, rate2, current, extension, obs)
+    observation(cfg, theta1, rate1, theta2, rate2, current, extension, obs)
     return reward(cfg, theta1, theta2, u), terminated(cfg, theta1, theta2)
+
+
+def _entry_points(stamp: str) -> tuple[Any, Any]:
+    """Build the cached Python entry points (``stamp``: see ``rip_env.jitcache``)."""
+
+    @numba.njit(cache=True, nogil=True)
+    def evaluate(
+        cfg: NDArray[np.float64],
+        prev_theta1: float,
+        prev_theta2: float,
+        theta1: float,
+        theta2: float,
+        current: float,
+        extension: float,
+        u: float,
+        obs: NDArray[np.float32],
+    ) -> tuple[float, bool]:
+        """``task_step``, called from Python: write the observation, return (reward, terminated)."""
+        stamp  # noqa: B018  (part of numba's cache key)
+        return task_step(cfg, prev_theta1, prev_theta2, theta1, theta2, current, extension, u, obs)
+
+    @numba.njit(cache=True, nogil=True)
+    def write_observation(
+        cfg: NDArray[np.float64],
+        theta1: float,
+        rate1: float,
+        theta2: float,
+        rate2: float,
+        current: float,
+        extension: float,
+        obs: NDArray[np.float32],
+    ) -> None:
+        """``observation``, called from Python (the first observation after a reset)."""
+        stamp  # noqa: B018  (part of numba's cache key)
+        observation(cfg, theta1, rate1, theta2, rate2, current, extension, obs)
+
+    return evaluate, write_observation
+
+
+evaluate, write_observation = _entry_points(source_stamp(sensors))

@@ -164,3 +164,27 @@ def test_first_nonfinite() -> None:
     assert first_nonfinite(a) == -1
     a[3, 0] = -np.inf
     assert first_nonfinite(a) == 3 == first_nonfinite.py_func(a)
+
+
+def test_cached_entry_points_are_keyed_by_the_sources_they_compile_in(tmp_path: Path) -> None:
+    # numba's cache watches only a kernel's own file; the entry points carry a stamp of the
+    # other modules in their closure, which numba hashes into the cache key.
+    from rip_env import core, dynamics, extension, params, sensors, task
+    from rip_env.jitcache import source_stamp
+
+    stamp = source_stamp(dynamics, extension, params, sensors, task)
+    for kernel in (core.sim_step, core.batch_step, core.batch_step_parallel):
+        assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [stamp]
+    for kernel in (task.evaluate, task.write_observation):
+        assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [source_stamp(sensors)]
+
+    mod = tmp_path / "m.py"
+    mod.write_text("x = 1\n")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("m", mod)
+    assert spec is not None and spec.loader is not None
+    m = importlib.util.module_from_spec(spec)
+    before = source_stamp(m) if hasattr(m, "__file__") else None
+    mod.write_text("x = 2\n")
+    assert before is not None and source_stamp(m) != before
