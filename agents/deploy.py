@@ -215,6 +215,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--place", default="operator", choices=("operator", "emulator"),
                     help="how reset gets the pendulum upright ('emulator' only with --test-commands)")
     ap.add_argument("--settle-time", type=float, default=None, help="reset hold time [s]")
+    ap.add_argument("--timeout", type=float, default=None,
+                    help="telemetry read timeout [s] (the bridge's default is 0.05)")
     ap.add_argument("--log", default="auto", help="step log CSV path ('auto', or 'none')")
     ap.add_argument("--realtime", action="store_true", help="run the host loop under SCHED_FIFO")
     ap.add_argument("--json", default=None, help="also write the report as JSON to this path")
@@ -226,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     backend_kwargs: dict[str, Any] = {}
     if a.settle_time is not None:
         backend_kwargs["settle_time"] = a.settle_time
+    if a.timeout is not None:
+        backend_kwargs["timeout"] = a.timeout
     report = deploy(
         a.agent, a.port, a.seconds, obs_mode=a.obs_mode, task=a.task, control_dt=a.control_dt,
         place=a.place, log_path=None if a.log == "none" else a.log, backend_kwargs=backend_kwargs,

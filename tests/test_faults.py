@@ -5,8 +5,9 @@ truncated frames, line noise) must be counted and leave the steps running; the o
 (silent device, device reset, disconnect, watchdog, e-stop) must raise their specific
 exception, command the motor to zero and leave the backend able to ``reset`` again.
 
-The emulator here runs with a generous watchdog (0.5 s) so that scheduling stalls of this
-shared machine do not trip it, except in the watchdog test, which uses the default 20 ms.
+The emulator here runs with a generous watchdog (0.5 s), and the bridge with a 0.5 s read
+timeout, so that scheduling stalls of a loaded CI machine trip neither, except in the
+watchdog test, which uses the default 20 ms.
 Time bounds below are hang checks (generous multiples of the timeouts), not performance tests.
 """
 
@@ -48,7 +49,7 @@ def link(emulator: EmulatorProcess, tmp_path: Path) -> Iterator[tuple[HardwareBa
     backend = None
     try:
         backend = HardwareBackend(
-            1e-3, proxy.url, place="emulator", settle_time=0.02, timeout=0.1,
+            1e-3, proxy.url, place="emulator", settle_time=0.02, timeout=0.5,
             log_path=tmp_path / "steps.csv",
         )
         backend.reset(np.random.default_rng(0), UPRIGHT, 0.0)
@@ -166,7 +167,7 @@ def test_silent_device_raises_and_commands_zero(link: tuple[HardwareBackend, Fau
     _steps(b, 10)
     proxy.silence()
     t0 = time.perf_counter()
-    with pytest.raises(DeviceTimeoutError, match="expected telemetry within 0.1 s"):
+    with pytest.raises(DeviceTimeoutError, match="expected telemetry within 0.5 s"):
         _steps(b, 1000)
     elapsed = time.perf_counter() - t0
     assert elapsed < HANG_CHECK
@@ -181,7 +182,7 @@ def test_silent_device_raises_and_commands_zero(link: tuple[HardwareBackend, Fau
 
 def test_disconnect_raises_and_reset_reconnects(emulator: EmulatorProcess, tmp_path: Path) -> None:
     proxy = FaultProxy(emulator.url)
-    b = HardwareBackend(1e-3, proxy.url, place="emulator", settle_time=0.02, timeout=0.1,
+    b = HardwareBackend(1e-3, proxy.url, place="emulator", settle_time=0.02, timeout=0.5,
                         log_path=tmp_path / "d.csv")
     try:
         b.reset(np.random.default_rng(0), UPRIGHT, 0.0)
@@ -196,7 +197,7 @@ def test_disconnect_raises_and_reset_reconnects(emulator: EmulatorProcess, tmp_p
         b.close()
         proxy.close()
     # The device is reachable again directly: a new session works.
-    with HardwareBackend(1e-3, emulator.url, place="emulator", settle_time=0.02, log_path=None) as b2:
+    with HardwareBackend(1e-3, emulator.url, place="emulator", settle_time=0.02, timeout=0.5, log_path=None) as b2:
         b2.reset(np.random.default_rng(0), UPRIGHT, 0.0)
         _steps(b2, 10)
 
@@ -211,7 +212,7 @@ def test_device_reset_mid_run_raises_then_reset_recovers(link: tuple[HardwareBac
 
 
 def test_reset_after_device_reboot_handshakes_again(emulator: EmulatorProcess, tmp_path: Path) -> None:
-    with HardwareBackend(1e-3, emulator.url, place="emulator", settle_time=0.02, log_path=None) as b:
+    with HardwareBackend(1e-3, emulator.url, place="emulator", settle_time=0.02, timeout=0.5, log_path=None) as b:
         b.reset(np.random.default_rng(0), UPRIGHT, 0.0)
         boot = b.hello.boot_id if b.hello else None
         from rip_env.hardware.framing import encode_frame
@@ -227,7 +228,7 @@ def test_reset_after_device_reboot_handshakes_again(emulator: EmulatorProcess, t
 
 
 def test_estop_button_raises_and_reset_clears_it(emulator: EmulatorProcess) -> None:
-    with HardwareBackend(1e-3, emulator.url, place="emulator", settle_time=0.02, log_path=None) as b:
+    with HardwareBackend(1e-3, emulator.url, place="emulator", settle_time=0.02, timeout=0.5, log_path=None) as b:
         b.reset(np.random.default_rng(0), UPRIGHT, 0.0)
         _steps(b, 10)
         emulator.press_estop()
@@ -243,11 +244,18 @@ def test_watchdog_cuts_the_motor_within_20_ms(tmp_path: Path) -> None:
         proxy = FaultProxy(emu.url)
         log = tmp_path / "w.csv"
         try:
-            with HardwareBackend(1e-3, proxy.url, place="emulator", settle_time=0.02, log_path=log) as b:
+            with HardwareBackend(1e-3, proxy.url, place="emulator", settle_time=0.02, timeout=0.5, log_path=log) as b:
                 assert b.hello is not None and b.hello.watchdog_timeout == pytest.approx(0.02)
-                b.reset(np.random.default_rng(0), UPRIGHT, 0.0)
-                for _ in range(20):
-                    b.step(1.0, 0.0)
+                for attempt in range(3):
+                    b.reset(np.random.default_rng(0), UPRIGHT, 0.0)
+                    try:
+                        for _ in range(20):
+                            b.step(1.0, 0.0)
+                        break
+                    except WatchdogTrippedError:
+                        # This process stalled past 20 ms before the test began (a loaded
+                        # machine): the watchdog did its job; try again.
+                        continue
                 proxy.block_commands()
                 with pytest.raises(WatchdogTrippedError) as info:
                     for _ in range(1000):

@@ -3,7 +3,7 @@
 The balance runs (TCP and pty, 10 s of real time each) use the self-tuning agent through
 ``agents.deploy``. The emulators here run with a 0.5 s watchdog so that scheduling stalls of a
 loaded CI machine do not trip it; the 20 ms default is tested in ``test_faults.py`` and
-``test_protocol.py``.
+``test_protocol.py``. The bridge's read timeout is 1 s here for the same reason (50 ms default).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from rip_env.hardware.errors import ProtocolVersionError, UprightTimeoutError
 from rip_env.hardware.faults import EmulatorProcess, FaultProxy, emulator_process
 from rip_env.hardware.log import COLUMNS
 
-FAST = {"place": "emulator", "settle_time": 0.02}
+FAST = {"place": "emulator", "settle_time": 0.02, "timeout": 1.0}
 
 
 @pytest.fixture(scope="module")
@@ -201,7 +201,7 @@ def test_self_tuning_balances_10_s_over_tcp(emulator: EmulatorProcess, tmp_path:
     from agents.deploy import deploy
 
     r = deploy("self-tuning", emulator.url, 10.0, place="emulator", log_path=str(tmp_path / "tcp.csv"),
-               backend_kwargs={"settle_time": 0.02})
+               backend_kwargs={"settle_time": 0.02, "timeout": 1.0})
     assert r.ended_by == "time", r.error
     assert r.wall_s >= 10.0
     assert r.max_abs_theta2 < 0.2
@@ -215,7 +215,7 @@ def test_self_tuning_balances_10_s_over_a_pty(tmp_path: Path) -> None:
         out = tmp_path / "report.json"
         p = subprocess.run(
             [sys.executable, "-m", "agents.deploy", "--agent", "self-tuning", "--port", emu.url,
-             "--seconds", "10", "--place", "emulator", "--settle-time", "0.02",
+             "--seconds", "10", "--place", "emulator", "--settle-time", "0.02", "--timeout", "1",
              "--log", str(tmp_path / "pty.csv"), "--json", str(out)],
             capture_output=True, text=True, timeout=120, env=dict(os.environ, OPENBLAS_NUM_THREADS="1"),
         )

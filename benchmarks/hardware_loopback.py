@@ -1,0 +1,138 @@
+"""Hardware loop at 1 kHz against the emulator over loopback: deadline misses and round trips.
+
+``python benchmarks/hardware_loopback.py [--seconds 60] [--agent fixed-lqr] [--pty] [--realtime]
+[--port URL] [--json PATH]``
+
+Starts the emulator (TCP on 127.0.0.1, or a pty with ``--pty``; ``--port`` uses one already
+running with ``--test-commands``), runs the agent through ``agents.deploy`` for ``--seconds``
+of wall time and reports:
+
+- deadline misses: device samples flagged COMMAND_LATE (the host's command for a sample did not
+  reach the device before the next one), as a fraction of the samples; target ≤ 0.1 %;
+- the emulator's own deadline misses (a sample started more than half a period late);
+- round trip through the host, measured by the device on one clock: telemetry frame sent →
+  the command answering it received (transport both ways + bridge + agent); target
+  p99 ≤ 500 µs, half the period;
+- host command → acknowledging telemetry [µs]: the device is the clock, so this is the rest
+  of the period after the command arrived (≈ period − round trip) and is reported for
+  completeness, not against the target.
+
+``--realtime`` runs both processes under SCHED_FIFO (``rip_env.hardware.realtime``; needs root
+or CAP_SYS_NICE). Without it a loaded machine's scheduler dominates the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from dataclasses import asdict
+from typing import Any
+
+TARGET_MISS_FRACTION = 1e-3
+TARGET_P99_US = 500.0
+
+
+def run_loopback(
+    seconds: float = 60.0,
+    agent: str = "fixed-lqr",
+    link: str = "tcp",
+    realtime: bool = False,
+    port: str | None = None,
+    timeout: float = 1.0,
+) -> dict[str, Any]:
+    """Run the loop and return the figures (and the full deploy report under ``report``).
+
+    ``timeout``: the bridge's read timeout [s]; longer than its 50 ms default so that a stall of
+    a loaded machine is measured (as misses) rather than ending the run.
+    """
+    from agents.deploy import deploy
+    from rip_env.hardware.faults import emulator_process
+
+    if realtime:
+        from rip_env.hardware.realtime import request_realtime
+
+        request_realtime()
+
+    def once(url: str) -> Any:
+        return deploy(agent, url, seconds, place="emulator", log_path=None,
+                      backend_kwargs={"settle_time": 0.05, "timeout": timeout})
+
+    if port is not None:
+        r = once(port)
+    else:
+        args = ["--pty"] if link == "pty" else ["--tcp", "0"]
+        args += ["--test-commands", "--seed", "0"] + (["--realtime"] if realtime else [])
+        with emulator_process(*args) as emu:
+            r = once(emu.url)
+    samples = max(1, round(r.device_s * 1e3))
+    return {
+        "link": "pty" if link == "pty" else "tcp", "realtime": realtime, "agent": agent,
+        "seconds": round(r.wall_s, 2), "steps": r.steps, "device_samples": samples,
+        "ended_by": r.ended_by,
+        "deadline_misses": r.late_commands,
+        "deadline_miss_fraction": r.late_fraction,
+        "device_deadline_misses": r.device_deadline_misses,
+        "device_deadline_miss_fraction": r.device_deadline_misses / samples,
+        "skipped_frames": r.skipped_frames,
+        "round_trip_us": r.response_us,
+        "host_command_to_telemetry_us": r.rtt_us,
+        "host_compute_us": r.compute_us,
+        "step_interval_us": r.interval_us,
+        "report": asdict(r),
+    }
+
+
+def format_figures(f: dict[str, Any]) -> str:
+    """Markdown table of the figures against the targets."""
+    rt = f["round_trip_us"]
+    ok_miss = f["deadline_miss_fraction"] <= TARGET_MISS_FRACTION
+    ok_rt = bool(rt) and rt["p99"] <= TARGET_P99_US
+    h = f["host_command_to_telemetry_us"]
+    lines = [
+        f"hardware loopback ({f['link']}, realtime={f['realtime']}, agent {f['agent']}): "
+        f"{f['steps']} steps, {f['device_samples']} device samples in {f['seconds']} s; ended by {f['ended_by']}",
+        "",
+        "| figure | value | target | met |",
+        "|---|---:|---:|:-:|",
+        f"| deadline misses (late commands) | {f['deadline_misses']} = {100 * f['deadline_miss_fraction']:.3f} % "
+        f"| ≤ 0.1 % | {'yes' if ok_miss else 'no'} |",
+        f"| emulator deadline misses | {f['device_deadline_misses']} = "
+        f"{100 * f['device_deadline_miss_fraction']:.3f} % | | |",
+        f"| skipped frames (host behind) | {f['skipped_frames']} | | |",
+    ]
+    if rt:
+        lines += [
+            f"| round trip p50 / p99 / p99.9 / max µs (device-measured) | {rt['p50']} / {rt['p99']} / "
+            f"{rt['p99.9']} / {rt['max']} | p99 ≤ 500 | {'yes' if ok_rt else 'no'} |",
+        ]
+    if h:
+        lines.append(f"| host command → acknowledging telemetry p50 / p99 µs | {h['p50']} / {h['p99']} | (≈ period − round trip) | |")
+    c = f["host_compute_us"]
+    if c:
+        lines.append(f"| agent compute p50 / p99 µs | {c['p50']} / {c['p99']} | | |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; exit status 0 whatever the figures (it is a measurement, not a test)."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--agent", default="fixed-lqr")
+    ap.add_argument("--pty", action="store_true", help="use a pty instead of TCP")
+    ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO for the emulator and this process")
+    ap.add_argument("--port", default=None, help="an emulator already running with --test-commands")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    f = run_loopback(a.seconds, a.agent, "pty" if a.pty else "tcp", a.realtime, a.port)
+    print(format_figures(f), flush=True)
+    if a.json:
+        with open(a.json, "w", encoding="utf-8") as fh:
+            json.dump(f, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
