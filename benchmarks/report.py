@@ -120,7 +120,7 @@ def overview_table(rows: Sequence[dict[str, Any]], bounds: frozenset[str] = froz
 _DETAIL_COLUMNS: tuple[tuple[str, str, int], ...] = (
     ("success", "success_rate", -1),
     ("t up [s]", "time_upright", 1),
-    ("ISE θ2 [rad²s]", "ise_theta2", 4),
+    ("ISE θ2 [10⁻³ rad²s]", "ise_theta2", -4),
     ("RMS θ1 [rad]", "rms_theta1", 3),
     ("RMS i [A]", "rms_current", 2),
     ("peak i [A]", "peak_current", 1),
@@ -136,6 +136,8 @@ def _detail_cell(r: dict[str, Any], key: str, digits: int) -> str:
         return f"{100 * r[key]:.0f} %"
     if digits == -2:
         return _fmt(100 * r[key], 1)
+    if digits == -4:
+        return _fmt(1e3 * r[key], 2)
     if digits == -3:
         return f"{_fmt(r['predict_median_us'], 1)} / {_fmt(r['predict_p99_us'], 1)}"
     if key == "t_converge" and math.isfinite(r["converged"]) and r["converged"] < r["episodes"]:
