@@ -54,6 +54,8 @@ READY = "RIP-EMULATOR READY"
 """Prefix of the line the emulator prints once it accepts connections."""
 
 _HANGING = np.array([0.0, 0.0, math.pi, 0.0])
+_MAX_PENDING = 1 << 16
+"""Bytes of unsent telemetry kept for a slow reader [bytes]."""
 
 
 @dataclass(frozen=True)
@@ -312,6 +314,7 @@ class _Link:
         self.mode = mode
         self.client: socket.socket | None = None
         self.listener: socket.socket | None = None
+        self._pending = b""
         self._slave = -1
         if mode == "pty":
             self.master, self._slave = os.openpty()
@@ -362,26 +365,32 @@ class _Link:
         return data
 
     def drop(self, device: Device) -> None:
+        self._pending = b""
         if self.client is not None:
             self.client.close()
             self.client = None
         device.disconnect()
 
     def send(self, data: bytes, device: Device) -> bool:
-        """Write one frame; a full buffer (nobody reading) drops it. True if it left."""
-        try:
-            if self.mode == "pty":
-                return os.write(self.master, data) == len(data)
-            if self.client is None:
-                return False
-            self.client.send(data)
-            return True
-        except (BlockingIOError, InterruptedError):
+        """Write one frame after whatever a previous partial write left; True if all left.
+
+        A reader that stops reading fills the buffer: beyond ``_MAX_PENDING`` bytes the backlog
+        is dropped (the host's decoder discards the cut frame and counts the gap).
+        """
+        if self.mode == "tcp" and self.client is None:
             return False
+        data = self._pending + data if self._pending else data
+        try:
+            n = os.write(self.master, data) if self.mode == "pty" else self.client.send(data)  # type: ignore[union-attr]
+        except (BlockingIOError, InterruptedError):
+            n = 0
         except OSError:
             if self.mode == "tcp":
                 self.drop(device)
+            self._pending = b""
             return False
+        self._pending = data[n:] if len(data) - n <= _MAX_PENDING else b""
+        return n == len(data)
 
     def close(self) -> None:
         if self.client is not None:
