@@ -507,6 +507,8 @@ def main(argv: list[str] | None = None) -> int:
     version = P.PROTOCOL_VERSION
     if a.protocol_version is not None:
         major, _, minor = a.protocol_version.partition(".")
+        if not (major.isdigit() and (minor.isdigit() or not minor)):
+            raise InvalidOptionError(f"--protocol-version: expected MAJOR.MINOR, found {a.protocol_version!r}")
         version = (int(major), int(minor or 0))
     config = DeviceConfig(
         sample_rate=a.rate, watchdog_timeout=a.watchdog_ms * 1e-3, test_commands=a.test_commands,
