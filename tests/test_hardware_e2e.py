@@ -223,3 +223,17 @@ def test_self_tuning_balances_10_s_over_a_pty(tmp_path: Path) -> None:
     assert "deadline misses" in p.stdout and "device response" in p.stdout
     r = json.loads(out.read_text())
     assert r["ended_by"] == "time" and r["wall_s"] >= 10.0 and r["max_abs_theta2"] < 0.2
+
+
+def test_extension_profile_drives_the_device(emulator: EmulatorProcess, tmp_path: Path) -> None:
+    env = _hw_env(emulator.url, tmp_path, obs_mode="sensors")
+    try:
+        obs, info = env.reset(seed=0, options={"extension": {"profile": "step", "start": 0.1, "end": 0.15, "at": 0.05}})
+        assert float(obs[3]) == pytest.approx(0.1, abs=2e-3)
+        for _ in range(400):
+            obs, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+        assert info["extension_target"] == pytest.approx(0.15)
+        # The drive (0.2 m/s, 1 m/s²) covers 5 cm well within the 0.35 s after the step.
+        assert float(obs[3]) == pytest.approx(0.15, abs=2e-3)
+    finally:
+        env.close()
