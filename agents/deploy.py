@@ -24,6 +24,7 @@ rig keep the default ``operator``: reset waits until the pendulum is held uprigh
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import sys
@@ -133,6 +134,11 @@ def deploy(
     info: dict[str, Any] = {}
     link0: dict[str, int] = {}
     t_start = time.perf_counter()
+    # Everything imported and built so far (numba, scipy, gymnasium: hundreds of thousands of
+    # objects) goes to the permanent generation, so that a full collection during the run
+    # scans only what the run allocates instead of stalling the loop for tens of ms.
+    gc.collect()
+    gc.freeze()
     try:
         obs, info = env.reset()
         agent.reset()

@@ -17,6 +17,10 @@ of wall time and reports:
   of the period after the command arrived (≈ period − round trip) and is reported for
   completeness, not against the target.
 
+First, for ``--baseline-seconds`` (10), a bare timer loop with the emulator's wait and nothing
+else measures the floor this machine's scheduler allows (periods started more than half a
+period late), under the same scheduling policy.
+
 ``--realtime`` runs both processes under SCHED_FIFO (``rip_env.hardware.realtime``; needs root
 or CAP_SYS_NICE). Without it a loaded machine's scheduler dominates the figures.
 """
@@ -34,6 +38,42 @@ TARGET_MISS_FRACTION = 1e-3
 TARGET_P99_US = 500.0
 
 
+def timer_baseline(seconds: float = 10.0, period: float = 1e-3, spin: float = 2e-4) -> dict[str, float]:
+    """What this machine allows: a bare 1 kHz loop with the emulator's wait (select, then a
+    short spin) and nothing else. Returns the fraction of periods started more than half a
+    period late (the emulator's deadline-miss rule) and lateness percentiles [µs]."""
+    import gc
+    import select
+    import time
+
+    import numpy as np
+
+    r, w = os.pipe()
+    n = max(1, int(seconds / period))
+    late = np.empty(n)
+    gc.collect()
+    deadline = time.perf_counter()
+    try:
+        for k in range(n):
+            deadline += period
+            while True:
+                now = time.perf_counter()
+                remaining = deadline - now
+                if remaining <= 0.0:
+                    break
+                select.select([r], [], [], remaining - spin if remaining > spin else 0.0)
+            late[k] = now - deadline
+            if now - deadline > 5 * period:
+                deadline = now
+    finally:
+        os.close(r)
+        os.close(w)
+    us = late * 1e6
+    p50, p99, p999 = np.percentile(us, [50, 99, 99.9])
+    return {"miss_fraction": float(np.mean(late > 0.5 * period)), "p50_us": round(float(p50), 1),
+            "p99_us": round(float(p99), 1), "p99.9_us": round(float(p999), 1), "max_us": round(float(us.max()), 1)}
+
+
 def run_loopback(
     seconds: float = 60.0,
     agent: str = "fixed-lqr",
@@ -41,6 +81,7 @@ def run_loopback(
     realtime: bool = False,
     port: str | None = None,
     timeout: float = 1.0,
+    baseline_seconds: float = 10.0,
 ) -> dict[str, Any]:
     """Run the loop and return the figures (and the full deploy report under ``report``).
 
@@ -54,6 +95,7 @@ def run_loopback(
         from rip_env.hardware.realtime import request_realtime
 
         request_realtime()
+    baseline = timer_baseline(baseline_seconds) if baseline_seconds > 0 else {}
 
     def once(url: str) -> Any:
         return deploy(agent, url, seconds, place="emulator", log_path=None,
@@ -76,6 +118,7 @@ def run_loopback(
         "device_deadline_misses": r.device_deadline_misses,
         "device_deadline_miss_fraction": r.device_deadline_misses / samples,
         "skipped_frames": r.skipped_frames,
+        "timer_baseline": baseline,
         "round_trip_us": r.response_us,
         "host_command_to_telemetry_us": r.rtt_us,
         "host_compute_us": r.compute_us,
@@ -102,6 +145,12 @@ def format_figures(f: dict[str, Any]) -> str:
         f"{100 * f['device_deadline_miss_fraction']:.3f} % | | |",
         f"| skipped frames (host behind) | {f['skipped_frames']} | | |",
     ]
+    b = f.get("timer_baseline") or {}
+    if b:
+        lines.append(
+            f"| bare 1 kHz timer loop on this machine (same policy): periods > 500 µs late | "
+            f"{100 * b['miss_fraction']:.3f} % (p99 {b['p99_us']} µs, max {b['max_us']} µs) | floor | |"
+        )
     if rt:
         lines += [
             f"| round trip p50 / p99 / p99.9 / max µs (device-measured) | {rt['p50']} / {rt['p99']} / "
@@ -124,9 +173,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pty", action="store_true", help="use a pty instead of TCP")
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO for the emulator and this process")
     ap.add_argument("--port", default=None, help="an emulator already running with --test-commands")
+    ap.add_argument("--baseline-seconds", type=float, default=10.0,
+                    help="length of the bare timer-loop baseline run first (0 skips it)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
-    f = run_loopback(a.seconds, a.agent, "pty" if a.pty else "tcp", a.realtime, a.port)
+    f = run_loopback(a.seconds, a.agent, "pty" if a.pty else "tcp", a.realtime, a.port,
+                     baseline_seconds=a.baseline_seconds)
     print(format_figures(f), flush=True)
     if a.json:
         with open(a.json, "w", encoding="utf-8") as fh:
