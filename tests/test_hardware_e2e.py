@@ -230,10 +230,11 @@ def test_extension_profile_drives_the_device(emulator: EmulatorProcess, tmp_path
     try:
         obs, info = env.reset(seed=0, options={"extension": {"profile": "step", "start": 0.1, "end": 0.15, "at": 0.05}})
         assert float(obs[3]) == pytest.approx(0.1, abs=2e-3)
-        for _ in range(400):
+        for _ in range(1000):
             obs, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
         assert info["extension_target"] == pytest.approx(0.15)
-        # The drive (0.2 m/s, 1 m/s²) covers 5 cm well within the 0.35 s after the step.
+        # The drive (0.2 m/s, 1 m/s²) needs about 0.45 s for 5 cm; 1000 steps are ≥ 1 s of
+        # device time, the step came at 0.05 s.
         assert float(obs[3]) == pytest.approx(0.15, abs=2e-3)
     finally:
         env.close()

@@ -282,3 +282,15 @@ def test_device_plant_is_the_simulated_backend() -> None:
 def test_emulator_needs_encoders() -> None:
     with pytest.raises(InvalidOptionError, match="counts per revolution"):
         Device(sensors=SensorParams.ideal())
+
+
+def test_a_handshake_starts_a_new_host_session() -> None:
+    dev = _device()
+    _cmd(dev, 500, 1.0)
+    assert _tick(dev).setpoint == 1.0
+    dev.handle(P.pack_hello_request(), 0.0)
+    t = _tick(dev)
+    assert t.setpoint == 0.0 and not t.flags & P.Flag.ENABLED
+    # A new host numbers its commands from 1 again; they must not be taken for stale ones.
+    _cmd(dev, 1, 2.0)
+    assert _tick(dev).setpoint == 2.0

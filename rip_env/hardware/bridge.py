@@ -92,11 +92,12 @@ class LinkCounters:
     """Telemetry frames that arrived but were superseded by a newer one in the same step (the
     host fell behind)."""
     late_commands: int = 0
-    """Samples the device flagged COMMAND_LATE (our command missed its tick)."""
+    """Samples the device flagged COMMAND_LATE (our command missed its sample), counted by the
+    device (so skipped frames are included) since our first handshake."""
     device_rx_errors: int = 0
-    """Corrupt frames the device reported receiving (its u16 counter, unwrapped)."""
+    """Corrupt or malformed frames the device reported receiving since our first handshake."""
     device_deadline_misses: int = 0
-    """Samples the device reported starting late (its u16 counter, unwrapped)."""
+    """Samples the device reported starting late since our first handshake."""
     device_resets: int = 0
     """Device reboots detected (DeviceResetError)."""
     timeouts: int = 0
@@ -202,7 +203,7 @@ class HardwareBackend:
         self._u = 0.0
         self._ext = 0.0
         self._enabled = False
-        self._wrap_base = {"rx": 0, "late": 0, "miss": 0}
+        self._device_raw: tuple[int, int, int] | None = None
         self._fault_frame: P.Telemetry | None = None
         self.log: StepLog | None = None
         if log_path == "auto":
@@ -310,7 +311,7 @@ class HardwareBackend:
         self._q2 = 2.0 * math.pi / h.pendulum_counts_per_rev
         self._last = None
         self._enabled = False
-        self._wrap_base = {"rx": 0, "late": 0, "miss": 0}
+        self._device_raw = None
 
     def _reconnect(self) -> None:
         if self._tx is not None:
@@ -398,18 +399,17 @@ class HardwareBackend:
                 return newest
 
     def _device_counters(self, t: P.Telemetry) -> None:
-        # The device's u16 counters wrap; keep their unwrapped totals.
+        # The device counts since its boot in u16s that wrap; add the increments seen since our
+        # handshake (modulo 2^16), so reboots, reconnects and wraps all count right.
+        raw = self._device_raw
         c = self.counters
-        b = self._wrap_base
-        for key, attr, value in (("rx", "device_rx_errors", t.rx_errors),
-                                 ("late", "late_commands", t.late_commands),
-                                 ("miss", "device_deadline_misses", t.deadline_misses)):
-            prev = getattr(c, attr)
-            total = b[key] + value
-            if total < prev - 0x8000:
-                b[key] += 0x10000
-                total += 0x10000
-            setattr(c, attr, max(prev, total))
+        if raw is None:
+            self._device_raw = (t.rx_errors, t.late_commands, t.deadline_misses)
+            return
+        c.device_rx_errors += (t.rx_errors - raw[0]) & 0xFFFF
+        c.late_commands += (t.late_commands - raw[1]) & 0xFFFF
+        c.device_deadline_misses += (t.deadline_misses - raw[2]) & 0xFFFF
+        self._device_raw = (t.rx_errors, t.late_commands, t.deadline_misses)
 
     def _measurement(self, t: P.Telemetry) -> Measurement:
         th2 = t.pendulum_counts * self._q2

@@ -182,6 +182,9 @@ class Device:
         if isinstance(frame, P.Command):
             self._on_command(frame, now)
         elif isinstance(frame, P.HelloRequest):
+            # A handshake opens a new host session: the previous session's command (and its
+            # sequence numbers) no longer holds, so the motor is off until this host enables it.
+            self.disconnect()
             self.outbox.append(P.pack_hello(self.hello()))
         elif isinstance(frame, P.EmulatorCommand):
             self._on_emulator_command(frame)
