@@ -45,6 +45,11 @@ SCENARIOS: dict[str, float | dict[str, Any]] = {
     "constant-0.45": 0.45,
     "ramp-0-0.55": {"profile": "ramp", "start": 0.0, "end": 0.55, "t0": 2.0, "duration": 10.0},
     "step-0-0.5": {"profile": "step", "start": 0.0, "end": 0.5, "at": 5.0},
+    # The full-stroke cases of benchmarks/scenarios.py, for a quick look without the grid.
+    "constant-0.58": 0.58,
+    "ramp-0-0.6": {"profile": "ramp", "start": 0.0, "end": 0.60, "t0": 2.0, "duration": 12.0},
+    "step-0-0.6": {"profile": "step", "start": 0.0, "end": 0.60, "at": 5.0},
+    "sinusoid-0.3-0.3": {"profile": "sinusoid", "mean": 0.30, "amplitude": 0.30, "period": 10.0},
 }
 """Evaluation scenarios: the extension option of each (metres, seconds)."""
 
@@ -105,14 +110,18 @@ def make_env(
 
 
 # ---------------------------------------------------------------------- training
-def _algo_kwargs(cfg: Mapping[str, Any], algo: str) -> tuple[int, dict[str, Any]]:
+def _algo_kwargs(cfg: Mapping[str, Any], algo: str) -> tuple[int, float, dict[str, Any]]:
+    """(training envs, reward scale, SB3 keyword arguments) of ``algo``'s config block."""
     kw = dict(cfg[algo])
     n_envs = int(kw.pop("n_envs", 1))
+    reward_scale = float(kw.pop("reward_scale", 1.0))
+    if not reward_scale > 0:
+        raise InvalidOptionError(f"{algo}.reward_scale: expected a positive number, found {reward_scale!r}")
     pk = dict(kw.pop("policy_kwargs", {}) or {})
     if "net_arch" in pk:
         pk["net_arch"] = list(pk["net_arch"])
     kw["policy_kwargs"] = pk
-    return n_envs, kw
+    return n_envs, reward_scale, kw
 
 
 def _progress_callback() -> Any:
@@ -194,13 +203,18 @@ def train(
     torch.set_num_threads(1)
     set_random_seed(seed)
     cfg = load_config(config)
-    n_envs, kw = _algo_kwargs(cfg, algo)
+    n_envs, reward_scale, kw = _algo_kwargs(cfg, algo)
     run_dir = Path(logdir) / f"{algo}-seed{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
 
-    venv = make_vec_env(lambda: make_env(cfg, randomize=True, scaled=True), n_envs=n_envs, seed=seed)
+    def train_env() -> gym.Env[Any, Any]:
+        env = make_env(cfg, randomize=True, scaled=True)
+        # Training envs only: evaluation and the shipped scores use the env's own reward.
+        return env if reward_scale == 1.0 else gym.wrappers.TransformReward(env, lambda r: reward_scale * r)
+
+    venv = make_vec_env(train_env, n_envs=n_envs, seed=seed)
     eval_env = Monitor(make_env(cfg, randomize=False, scaled=True))
     eval_env.reset(seed=seed + 1_000_000)
     ev = cfg["eval"]
@@ -353,7 +367,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--evaluate", metavar="MODEL", help="evaluate MODEL (path without suffix) instead of training")
     p.add_argument("--episodes", type=int, default=100, help="episodes for --evaluate (default 100)")
-    p.add_argument("--scenario", default="nominal", help=f"one of {sorted(SCENARIOS)} or 'all'")
+    p.add_argument("--scenario", default="nominal", help=f"comma-separated names from {list(SCENARIOS)}, or 'all'")
     p.add_argument("--control-dt", type=float, default=None, help="env control period for --evaluate [s]")
     p.add_argument("--obs-mode", default=None, choices=("state", "sensors"), help="env obs_mode for --evaluate")
     p.add_argument("--record", action="store_true", help="with --evaluate: store the figures in MODEL.json")
@@ -365,7 +379,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     args = _parser().parse_args(argv)
     if args.evaluate:
-        names = sorted(SCENARIOS) if args.scenario == "all" else [args.scenario]
+        names = list(SCENARIOS) if args.scenario == "all" else args.scenario.split(",")
         results = []
         for name in names:
             t0 = time.perf_counter()

@@ -6,7 +6,8 @@ shipped policy itself, so the ratio does not depend on the machine's speed. Rows
 - ``<algo> PolicyAgent.predict @10ms state``: the agent at its own period (env observation
   passed straight to the exported network).
 - ``<algo> PolicyAgent.predict @1ms sensors``: the agent on a 1 kHz env (forms its own
-  observation every 10th call, holds the command in between), per call.
+  observation every 10th call, holds the command in between), per call, with the median and
+  p99 of the deciding calls alone (``decision_*``).
 - ``<algo> SB3 model.predict``: the baseline, one observation per call, deterministic.
 
 Run ``python benchmarks/perf_policy.py [--quick]``; ``benchmarks/perf.py`` imports ``run``.
@@ -120,7 +121,14 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
         t_1ms = _times_us(agent_1ms.predict, sensors, repeats)
 
         rows.append(_row(f"{algo} PolicyAgent.predict @10ms state", t_fast, base, max_abs_diff_A=diff))
-        rows.append(_row(f"{algo} PolicyAgent.predict @1ms sensors (per call)", t_1ms, base))
+        # Calls 0, 10, 20, ... of every pass evaluate the network (passes and the warm-up are
+        # whole multiples of 10 calls); the others return the held command.
+        decisions = t_1ms[:: agent_1ms.k]
+        rows.append(_row(
+            f"{algo} PolicyAgent.predict @1ms sensors (per call)", t_1ms, base,
+            decision_median_us=round(float(np.median(decisions)), 2),
+            decision_p99_us=round(float(np.percentile(decisions, 99)), 2),
+        ))
         rows.append(_row(f"{algo} SB3 model.predict", t_sb3, None))
     return rows
 

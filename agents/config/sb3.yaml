@@ -6,7 +6,8 @@
 #   exported first layer, so the deployed policy takes the raw observation.
 # `randomization`: domain randomization drawn at every reset (agents/wrappers.py).
 # `ppo`, `sac`: keyword arguments of the stable-baselines3 algorithm, plus `n_envs`
-#   (training envs in one DummyVecEnv) and `policy_kwargs.net_arch`.
+#   (training envs in one DummyVecEnv), `reward_scale` (factor on the training envs' reward,
+#   default 1) and `policy_kwargs.net_arch`.
 # `eval`: EvalCallback period (env steps, summed over the training envs) and episodes.
 RotaryPendulumExtensible-v0:
   env:
@@ -18,7 +19,7 @@ RotaryPendulumExtensible-v0:
   obs_scale: [1.0, 0.2, 5.0, 0.5, 2.0, 0.1]
   randomization:
     nominal_fraction: 0.3
-    extension_max: 0.55
+    extension_max: 0.60   # m: the full stroke, so the benchmark scenarios lie inside the training range
     extension_profiles: [constant, ramp, step, sinusoid, random_steps]
     params:
       torque_constant: [0.45, 0.55]
@@ -49,6 +50,9 @@ RotaryPendulumExtensible-v0:
       log_std_init: -0.5
   sac:
     n_envs: 1
+    # Training reward × 50 (training envs only): the env's reward is ~0.02 per 10 ms step,
+    # which SAC's entropy term (initial coefficient 1) would swamp; PPO normalizes advantages.
+    reward_scale: 50.0
     learning_rate: 0.0003
     buffer_size: 300000
     learning_starts: 5000
