@@ -42,9 +42,6 @@ class EmulatorProcess:
         """Press the emulator's e-stop button (SIGUSR1)."""
         self.process.send_signal(signal.SIGUSR1)
 
-    def stderr(self) -> str:
-        """The emulator's exit report (only after it has ended)."""
-        return self.process.stderr.read() if self.process.stderr is not None and self.process.poll() is not None else ""
 
 
 @contextmanager
@@ -64,9 +61,11 @@ def emulator_process(*args: str, ready_timeout: float = 60.0) -> Iterator[Emulat
         ready, _, _ = select.select([p.stdout], [], [], ready_timeout)
         line = p.stdout.readline() if ready and p.stdout is not None else ""
         if not line.startswith(READY):
+            # If it died, its traceback explains why (reading cannot block once it has exited).
+            err = p.stderr.read() if p.poll() is not None and p.stderr is not None else ""
             raise TimeoutError(
                 f"emulator: expected {READY!r} within {ready_timeout} s, found {line!r} "
-                f"(exit code {p.poll()})"
+                f"(exit code {p.poll()}) {err[-2000:]}"
             )
         yield EmulatorProcess(p, line.split("url=", 1)[1].strip())
     finally:
@@ -77,6 +76,10 @@ def emulator_process(*args: str, ready_timeout: float = 60.0) -> Iterator[Emulat
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait(timeout=5.0)
+        if p.stdout is not None:
+            p.stdout.close()
+        if p.stderr is not None:
+            p.stderr.close()
 
 
 FAULTS = ("corrupt", "drop", "duplicate", "reorder", "truncate", "split")

@@ -100,8 +100,13 @@ class Transport:
 
     def close(self) -> None:
         """Close the port (idempotent; errors while closing are not raised)."""
+        # pyserial's socket handler skips close() when shutdown() fails (the peer is already
+        # gone), leaking the socket; close it ourselves afterwards (a no-op if it was closed).
+        sock = getattr(self._port, "_socket", None)
         try:
             self._port.close()
         except (serial.SerialException, OSError):
             # Closing a port whose device vanished can fail; it is closed either way.
             pass
+        if isinstance(sock, socket.socket):
+            sock.close()
