@@ -61,7 +61,13 @@ def emulator_process(*args: str, ready_timeout: float = 60.0) -> Iterator[Emulat
         ready, _, _ = select.select([p.stdout], [], [], ready_timeout)
         line = p.stdout.readline() if ready and p.stdout is not None else ""
         if not line.startswith(READY):
-            # If it died, its traceback explains why (reading cannot block once it has exited).
+            # If it died (stdout at EOF), its traceback explains why; once it has exited,
+            # reading its stderr cannot block.
+            if ready and not line:
+                try:
+                    p.wait(timeout=5.0)
+                except subprocess.TimeoutExpired:
+                    pass
             err = p.stderr.read() if p.poll() is not None and p.stderr is not None else ""
             raise TimeoutError(
                 f"emulator: expected {READY!r} within {ready_timeout} s, found {line!r} "
