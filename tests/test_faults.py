@@ -276,3 +276,20 @@ def test_watchdog_cuts_the_motor_within_20_ms(tmp_path: Path) -> None:
     steps = [r for r in rows if r["event"] == "step"]
     assert float(steps[-1]["setpoint"]) == 1.0
     assert {float(r["setpoint"]) for r in steps} <= {0.0, 1.0}
+
+
+def test_pty_device_gone_raises_disconnected() -> None:
+    with emulator_process("--pty", "--test-commands", "--seed", "4", "--watchdog-ms", "500") as emu:
+        b = HardwareBackend(1e-3, emu.url, place="emulator", settle_time=0.02, timeout=0.5, log_path=None)
+        try:
+            b.reset(np.random.default_rng(0), UPRIGHT, 0.0)
+            _steps(b, 10)
+            emu.process.kill()
+            emu.process.wait(timeout=5.0)
+            t0 = time.perf_counter()
+            with pytest.raises(DeviceDisconnectedError):
+                _steps(b, 1000)
+            assert time.perf_counter() - t0 < HANG_CHECK
+            assert b.counters.disconnects == 1
+        finally:
+            b.close()
