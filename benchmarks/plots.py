@@ -2,7 +2,8 @@
 
 - ``timeseries_figure``: one representative episode of one scenario, every agent overlaid:
   θ2, θ1, motor current, extension (true and target) and, for agents that expose σ̂ (the
-  self-tuning LQR), σ̂2 and σ̂3 against the truth with the agent's phases shaded.
+  self-tuning LQR), σ̂2 and σ̂3 against the truth with the agent's phases shaded; pushes
+  (``Scenario.pushes``) are marked by dotted red lines.
 - ``metrics_figure``: success rate, mean time upright, ISE of θ2 and RMS current across
   agents, grouped by scenario.
 """
@@ -20,6 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 
 from benchmarks.episode import EpisodeResult  # noqa: E402
+from benchmarks.scenarios import get_scenario  # noqa: E402
 
 
 def _colors(agents: Sequence[str]) -> dict[str, Any]:
@@ -89,8 +91,15 @@ def timeseries_figure(
         ax_s.set_ylim(bottom=0.0)
         ax_s.set_title("dashed: true σ2 (black), σ3 (grey)", fontsize=8, loc="right")
     axes[-1].set_xlabel("time [s]")
+    pushes = get_scenario(recorded[0].spec.scenario).pushes if recorded else ()
     for ax in axes:
         ax.grid(True, alpha=0.3)
+        for start, _, current in pushes:
+            ax.axvline(start, color="r", lw=0.8, ls=":", alpha=0.8)
+    if recorded:
+        axes[-1].set_xlim(0.0, recorded[0].spec.duration)
+    if pushes:
+        ax_th2.text(pushes[0][0], ax_th2.get_ylim()[1], " push", color="r", fontsize=7, va="top")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
