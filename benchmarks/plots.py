@@ -91,13 +91,14 @@ def timeseries_figure(
         ax_s.set_ylim(bottom=0.0)
         ax_s.set_title("dashed: true σ2 (black), σ3 (grey)", fontsize=8, loc="right")
     axes[-1].set_xlabel("time [s]")
-    pushes = get_scenario(recorded[0].spec.scenario).pushes if recorded else ()
+    horizon = recorded[0].spec.duration if recorded else 0.0
+    pushes = [p for p in get_scenario(recorded[0].spec.scenario).pushes if p[0] < horizon] if recorded else []
     for ax in axes:
         ax.grid(True, alpha=0.3)
         for start, _, current in pushes:
             ax.axvline(start, color="r", lw=0.8, ls=":", alpha=0.8)
     if recorded:
-        axes[-1].set_xlim(0.0, recorded[0].spec.duration)
+        axes[-1].set_xlim(0.0, horizon)
     if pushes:
         ax_th2.text(pushes[0][0], ax_th2.get_ylim()[1], " push", color="r", fontsize=7, va="top")
     fig.suptitle(title, fontsize=10)
