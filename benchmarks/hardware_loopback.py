@@ -1,7 +1,7 @@
 """Hardware loop at 1 kHz against the emulator over loopback: deadline misses and round trips.
 
 ``python benchmarks/hardware_loopback.py [--seconds 60] [--agent fixed-lqr] [--pty] [--realtime]
-[--port URL] [--json PATH]``
+[--watchdog-ms 20] [--port URL] [--json PATH]``
 
 Starts the emulator (TCP on 127.0.0.1, or a pty with ``--pty``; ``--port`` uses one already
 running with ``--test-commands``), runs the agent through ``agents.deploy`` for ``--seconds``
@@ -82,6 +82,7 @@ def run_loopback(
     port: str | None = None,
     timeout: float = 1.0,
     baseline_seconds: float = 10.0,
+    watchdog_ms: float = 20.0,
 ) -> dict[str, Any]:
     """Run the loop and return the figures (and the full deploy report under ``report``).
 
@@ -105,12 +106,14 @@ def run_loopback(
         r = once(port)
     else:
         args = ["--pty"] if link == "pty" else ["--tcp", "0"]
-        args += ["--test-commands", "--seed", "0"] + (["--realtime"] if realtime else [])
+        args += ["--test-commands", "--seed", "0", "--watchdog-ms", str(watchdog_ms)]
+        args += ["--realtime"] if realtime else []
         with emulator_process(*args) as emu:
             r = once(emu.url)
     samples = max(1, round(r.device_s * 1e3))
     return {
         "link": "pty" if link == "pty" else "tcp", "realtime": realtime, "agent": agent,
+        "watchdog_ms": watchdog_ms,
         "seconds": round(r.wall_s, 2), "steps": r.steps, "device_samples": samples,
         "ended_by": r.ended_by,
         "deadline_misses": r.late_commands,
@@ -134,7 +137,7 @@ def format_figures(f: dict[str, Any]) -> str:
     ok_rt = bool(rt) and rt["p99"] <= TARGET_P99_US
     h = f["host_command_to_telemetry_us"]
     lines = [
-        f"hardware loopback ({f['link']}, realtime={f['realtime']}, agent {f['agent']}): "
+        f"hardware loopback ({f['link']}, realtime={f['realtime']}, watchdog {f['watchdog_ms']} ms, agent {f['agent']}): "
         f"{f['steps']} steps, {f['device_samples']} device samples in {f['seconds']} s; ended by {f['ended_by']}",
         "",
         "| figure | value | target | met |",
@@ -173,12 +176,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pty", action="store_true", help="use a pty instead of TCP")
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO for the emulator and this process")
     ap.add_argument("--port", default=None, help="an emulator already running with --test-commands")
+    ap.add_argument("--watchdog-ms", type=float, default=20.0,
+                    help="the emulator's watchdog [ms] (default 20, the firmware default; a stall of "
+                         "the machine longer than this ends the run with WatchdogTrippedError)")
     ap.add_argument("--baseline-seconds", type=float, default=10.0,
                     help="length of the bare timer-loop baseline run first (0 skips it)")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     f = run_loopback(a.seconds, a.agent, "pty" if a.pty else "tcp", a.realtime, a.port,
-                     baseline_seconds=a.baseline_seconds)
+                     baseline_seconds=a.baseline_seconds, watchdog_ms=a.watchdog_ms)
     print(format_figures(f), flush=True)
     if a.json:
         with open(a.json, "w", encoding="utf-8") as fh:
