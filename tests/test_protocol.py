@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import struct
 
-import crcmod.predefined
 import numpy as np
 import pytest
 
@@ -83,9 +82,22 @@ def test_malformed_payloads_are_refused(payload: bytes, match: str) -> None:
 
 
 # ---------------------------------------------------------------------- framing
+def _crc32_bitwise(data: bytes) -> int:
+    """CRC-32 (IEEE 802.3) from its definition: reflected polynomial 0xEDB88320, init and
+    final XOR 0xFFFFFFFF, one bit at a time."""
+    crc = 0xFFFFFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+
 def test_crc_is_ieee_crc32_by_an_independent_implementation() -> None:
+    # The catalogued check value of CRC-32 validates the reference itself.
+    assert _crc32_bitwise(b"123456789") == 0xCBF43926
     payload = P.pack_telemetry(_telemetry())
-    crc = crcmod.predefined.mkCrcFun("crc-32")(payload)
+    crc = _crc32_bitwise(payload)
     raw = payload + struct.pack("<I", crc)
     frame = encode_frame(payload)
     assert frame.endswith(b"\x00") and b"\x00" not in frame[:-1]
