@@ -9,7 +9,11 @@ Per sample (one compiled kernel, ``st_step``):
    θ_a = G0θ, θ̇_a = G1θ, θ̈_a = G2θ for both joints, i_a = G0 of the current averaged over
    i(k−1), i(k) (the command is piecewise constant between samples, so the average is the
    current centred on the sample, NOTES.md), sgn_a = G0 sgn(θ̇1) with the last non-zero sign
-   held when the encoder did not move;
+   held when the encoder did not move; with ``regressor="products"`` (default) the small
+   nonlinear remainders (e.g. (1 − cos θ2)·θ̈1) are filtered as products by G0(τf), their
+   velocities and accelerations taken from fast G1/G2 filters (τs = 1 ms, the rest of the
+   regressor delayed by their 3τs lag), instead of being
+   products of τf-filtered signals (``build_regressor``);
 4. regressor Φ of (5) (or (21) in the hanging position) and y = [i_a, 0];
 5. RLS (16)-(19) (``agents.rls``) when estimating, and the eigenvalue gate (``agents.gate``).
 
@@ -79,36 +83,78 @@ PHASES = ("balance", "settle", "estimate", "identify", "hanging")
     S_TH1S, S_TH1H, S_TH2S, S_TH2H, S_ESTIMATE, S_HANGING, S_REF2, S_KP, S_KD, S_MU,
     S_LAMINF, S_TRACEMAX, S_GATE_EVERY, S_GATE_TOL, S_EWMA,
     S_INIT, S_TH1_PREV, S_SGN, S_U_PREV, S_ERR2, S_Y2, S_EXC, S_UFB, S_RLS_OK, S_HOLD,
-) = range(34)
-N_SC = 34
+    S_PRODUCTS, S_STEP, S_DELAY,
+) = range(37)
+N_SC = 37
 
 # ---- channels of the regressor filter bank
 C_TH1, C_DTH1, C_DDTH1, C_TH2, C_DTH2, C_DDTH2, C_I, C_SGN = range(8)
-N_CH = 8
-REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0)
+# fast derivative estimates (τs) used inside the product terms ("products" regressor)
+C_F_DTH1, C_F_DDTH1, C_F_DTH2, C_F_DDTH2 = range(8, 12)
+# G0(τf)-filtered product terms: P12, P13, P22, P23, sin θ2
+C_P12, C_P13, C_P22, C_P23, C_PS, C_PSGN = range(12, 18)
+N_LINEAR = 12
+N_CH = 18
+REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0, 1, 2, 1, 2, 0, 0, 0, 0, 0, 0)
+REGRESSORS = ("paper", "products")
 
 
 @numba.njit(cache=True, nogil=True)
-def build_regressor(y: NDArray[np.float64], l1: float, g: float, hanging: bool, phi: NDArray[np.float64]) -> None:
+def build_regressor(
+    y: NDArray[np.float64], l1: float, g: float, hanging: bool, products: bool, phi: NDArray[np.float64]
+) -> None:
     """Regressor Φ (6, 2) of (5), or of (21) if ``hanging``, from the filtered signals ``y``
-    (channel order of ``REG_KINDS``: θ1, θ̇1, θ̈1, θ2, θ̇2, θ̈2, i, sgn)."""
-    w1, a1 = y[C_DTH1], y[C_DDTH1]
-    th2, w2, a2 = y[C_TH2], y[C_DTH2], y[C_DDTH2]
-    s = math.sin(th2)
-    c = math.cos(th2)
+    (channels ``C_*``).
+
+    ``products=False`` (the paper's (11)): every nonlinear term is a product of filtered
+    signals, e.g. cos(θ2_a)·θ̈1_a. ``products=True``: each entry is split into its linear part,
+    filtered exactly (G2θ), and a small nonlinear remainder that is filtered *as a product*
+    (G0[(1 − cos θ2)·θ̈1] with θ̈1 from the fast τs filter), so that G0 applied to the equation of
+    motion holds term by term; this removes most of the τf-dependent bias of Table 3.
+    """
+    a1, a2 = y[C_DDTH1], y[C_DDTH2]
     sign = -1.0 if hanging else 1.0
+    if products:
+        phi[1, 0] = y[C_P12]
+        phi[2, 0] = sign * l1 * (y[C_P13] - a2) / 2.0
+        phi[1, 1] = a2 - y[C_P22]
+        phi[2, 1] = sign * (-l1 * (a1 - y[C_P23]) / 2.0 - g * y[C_PS])
+    else:
+        w1 = y[C_DTH1]
+        th2, w2 = y[C_TH2], y[C_DTH2]
+        s = math.sin(th2)
+        c = math.cos(th2)
+        phi[1, 0] = s * s * a1 + 2.0 * s * c * w1 * w2
+        phi[2, 0] = sign * l1 * (s * w2 * w2 - c * a2) / 2.0
+        phi[1, 1] = a2 - s * c * w1 * w1
+        phi[2, 1] = sign * (-l1 * c * a1 / 2.0 - g * s)
     phi[0, 0] = a1
-    phi[1, 0] = s * s * a1 + 2.0 * s * c * w1 * w2
-    phi[2, 0] = sign * l1 * (s * w2 * w2 - c * a2) / 2.0
-    phi[3, 0] = w1
+    phi[3, 0] = y[C_DTH1]
     phi[4, 0] = 0.0
-    phi[5, 0] = y[C_SGN]
+    phi[5, 0] = y[C_PSGN] if products else y[C_SGN]
     phi[0, 1] = 0.0
-    phi[1, 1] = a2 - s * c * w1 * w1
-    phi[2, 1] = sign * (-l1 * c * a1 / 2.0 - g * s)
     phi[3, 1] = 0.0
-    phi[4, 1] = w2
+    phi[4, 1] = y[C_DTH2]
     phi[5, 1] = 0.0
+
+
+@numba.njit(cache=True, nogil=True)
+def _product_inputs(x: NDArray[np.float64], y: NDArray[np.float64], dev2: float) -> None:
+    """Inputs of the product channels at this sample, from the fast derivative outputs."""
+    s = math.sin(dev2)
+    c = math.cos(dev2)
+    w1, b1 = y[C_F_DTH1], y[C_F_DDTH1]
+    w2, b2 = y[C_F_DTH2], y[C_F_DDTH2]
+    x[C_P12] = s * s * b1 + 2.0 * s * c * w1 * w2
+    x[C_P13] = s * w2 * w2 + (1.0 - c) * b2
+    x[C_P22] = s * c * w1 * w1
+    x[C_P23] = (1.0 - c) * b1
+    x[C_PS] = s
+    # sgn θ̇1 from the fast velocity (same lag as the products); the last sign is kept at 0
+    if w1 > 0.0:
+        x[C_PSGN] = 1.0
+    elif w1 < 0.0:
+        x[C_PSGN] = -1.0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -120,11 +166,12 @@ def st_step(
     phi: NDArray[np.float64], yv: NDArray[np.float64], rsc: NDArray[np.float64],
     work: NDArray[np.float64], err: NDArray[np.float64],
     gbuf: NDArray[np.float64], gst: NDArray[np.float64], gnow: NDArray[np.float64],
-    th1: float, th2: float,
+    dline: NDArray[np.float64], th1: float, th2: float,
 ) -> float:
     """One control sample of the self-tuning agent (module docstring); returns u [A].
 
-    ``io`` (2, 8): filter inputs and outputs. Arrays are those of ``SelfTuningLQR``.
+    ``io`` (2, N_CH): filter inputs and outputs; ``dline`` (D + 1, 9): delay line of the
+    linear channels and θ2 for the "products" regressor. Arrays are those of ``SelfTuningLQR``.
     """
     dt = sc[S_DT]
     hanging = sc[S_HANGING] > 0.0
@@ -172,6 +219,13 @@ def st_step(
             x[3 + k] = dev2
         x[C_I] = u
         x[C_SGN] = 0.0
+        x[C_F_DTH1] = th1
+        x[C_F_DDTH1] = th1
+        x[C_F_DTH2] = dev2
+        x[C_F_DDTH2] = dev2
+        for k in range(C_P12, N_CH):
+            x[k] = 0.0
+        x[C_PS] = math.sin(dev2)
         df2t_steady(fb, x, 0, N_CH)
     x[C_TH1] = th1
     x[C_DTH1] = th1
@@ -182,8 +236,35 @@ def st_step(
     x[C_I] = 0.5 * (sc[S_U_PREV] + u)
     x[C_SGN] = sc[S_SGN]
     sc[S_U_PREV] = u
-    df2t_step(fb, x, yf, 0, N_CH)
-    build_regressor(yf, sc[S_L1], sc[S_G], hanging, phi)
+    products = sc[S_PRODUCTS] > 0.0
+    if products:
+        x[C_F_DTH1] = th1
+        x[C_F_DDTH1] = th1
+        x[C_F_DTH2] = dev2
+        x[C_F_DDTH2] = dev2
+        df2t_step(fb, x, yf, 0, N_LINEAR)
+        # the fast derivatives lag by D = 3τs/T samples: delay everything else by D so that
+        # the products and the linear parts describe the same instant
+        nd = dline.shape[0]
+        step = int(sc[S_STEP])
+        if step == 0:
+            for r in range(nd):
+                for k in range(C_F_DTH1):
+                    dline[r, k] = yf[k]
+                dline[r, C_F_DTH1] = dev2
+        row = step % nd
+        for k in range(C_F_DTH1):
+            dline[row, k] = yf[k]
+        dline[row, C_F_DTH1] = dev2
+        old = (step + 1) % nd
+        _product_inputs(x, yf, dline[old, C_F_DTH1])
+        df2t_step(fb, x, yf, N_LINEAR, N_CH)
+        for k in range(C_F_DTH1):
+            yf[k] = dline[old, k]
+        sc[S_STEP] = step + 1
+    else:
+        df2t_step(fb, x, yf, 0, C_F_DTH1)
+    build_regressor(yf, sc[S_L1], sc[S_G], hanging, products, phi)
     yv[0] = yf[C_I]
     yv[1] = 0.0
     if sc[S_ESTIMATE] > 0.0 and sc[S_HOLD] == 0.0:
@@ -227,6 +308,12 @@ class SelfTuningLQR(PerEnvAgent):
         Regressor filter time constant τf [s] (Table 3: 0.01-0.03).
     tau_v
         Velocity filter time constant of the feedback state [s].
+    regressor
+        ``"products"`` (default): nonlinear regressor terms filtered as products (see
+        ``build_regressor``); ``"paper"``: products of filtered signals, as (11) reads.
+    tau_s
+        Time constant [s] of the fast derivative filters inside the product terms; their lag
+        3τs is compensated by delaying the rest of the regressor by round(3τs/T) samples.
     excitation, hanging_excitation
         ``ExcitationConfig`` for the upright estimation and the hanging identification.
     p0, lambda0, mu, trace_max
@@ -269,6 +356,8 @@ class SelfTuningLQR(PerEnvAgent):
         prior: ArrayLike | None = None,
         tau_f: float = 0.03,
         tau_v: float = 3e-3,
+        regressor: str = "products",
+        tau_s: float = 1e-3,
         excitation: ExcitationConfig | None = None,
         hanging_excitation: ExcitationConfig | None = None,
         p0: float = 1e2,
@@ -329,6 +418,12 @@ class SelfTuningLQR(PerEnvAgent):
         free = [i for i in range(6) if i not in fixed_set]
         self.design = design
         self.tau_f = float(tau_f)
+        if regressor not in REGRESSORS:
+            raise InvalidOptionError(f"regressor: expected one of {REGRESSORS}, found {regressor!r}")
+        if not (isinstance(tau_s, (int, float)) and math.isfinite(tau_s) and 0 < tau_s):
+            raise InvalidOptionError(f"tau_s: expected a positive number of seconds, found {tau_s!r}")
+        self.regressor = regressor
+        self.tau_s = float(tau_s)
         self.excitation = excitation or ExcitationConfig()
         self.hanging_excitation = hanging_excitation or ExcitationConfig(
             amplitude=2.0, theta2_soft=0.8, theta2_hard=1.4, theta1_soft=1.0, theta1_hard=2.0
@@ -341,8 +436,11 @@ class SelfTuningLQR(PerEnvAgent):
         self.rls = RLS(self.prior, free=free, p0=p0, lambda0=lambda0, mu=mu, trace_max=trace_max)
         self.gate = EigenvalueGate(self.l1, self.g, window=gate_window, every=gate_every, tol=gate_tol)
         self.estimator = StateEstimator(tau_v, self.control_dt, math.pi if task == "hanging" else 0.0)
-        self.fb = packed_bank(REG_KINDS, (self.tau_f,) * N_CH, self.control_dt)
+        taus = tuple(self.tau_s if C_F_DTH1 <= k < N_LINEAR else self.tau_f for k in range(N_CH))
+        self.fb = packed_bank(REG_KINDS, taus, self.control_dt)
         self.io = np.zeros((2, N_CH))
+        self.delay = max(1, int(round(3.0 * self.tau_s / self.control_dt)))
+        self.dline = np.zeros((self.delay + 1, C_F_DTH1 + 1))
         self.phi = np.zeros((6, 2))
         self.yv = np.zeros(2)
         self.sc = np.zeros(N_SC)
@@ -386,6 +484,7 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX] = self.rls.mu, self.rls.lambda_inf, self.rls.trace_max
         sc[S_GATE_EVERY], sc[S_GATE_TOL] = self.gate.every, self.gate.tol
         sc[S_EWMA] = self.dt / 1.0
+        sc[S_PRODUCTS] = 1.0 if self.regressor == "products" else 0.0
 
     def _reset_one(self) -> None:
         self._configure_sc()
@@ -475,7 +574,7 @@ class SelfTuningLQR(PerEnvAgent):
         u = st_step(
             sc, self.fb, self.io, self.estimator.fb, self.estimator.es, self.estimator.io,
             self.estimator.xhat, self.gain, r.theta, r.p, r.free, self.phi, self.yv, r.scal,
-            r.work, r.err, g.buf, g.st, g.now, th1, th2,
+            r.work, r.err, g.buf, g.st, g.now, self.dline, th1, th2,
         )
         self._k += 1
         if self._k % 10 == 0:

@@ -66,13 +66,15 @@ def test_gate_converges_on_constant_estimate_only() -> None:
 
 def test_regressor_satisfies_dynamics_at_rest_tilted() -> None:
     # static balance at θ2 with no motion: row 2 gives σ3·(−g sin θ2) = 0 only for θ2 = 0
-    y = np.zeros(8)
+    y = np.zeros(18)
     y[3] = 0.2
+    y[16] = np.sin(0.2)  # the G0-filtered sin θ2 of the "products" regressor, at rest
     phi = np.zeros((6, 2))
-    build_regressor(y, 0.435, 9.81, False, phi)
-    assert phi[2, 1] == pytest.approx(-9.81 * np.sin(0.2))
-    build_regressor(y, 0.435, 9.81, True, phi)
-    assert phi[2, 1] == pytest.approx(9.81 * np.sin(0.2))  # (21): sign flipped
+    for products in (False, True):
+        build_regressor(y, 0.435, 9.81, False, products, phi)
+        assert phi[2, 1] == pytest.approx(-9.81 * np.sin(0.2))
+        build_regressor(y, 0.435, 9.81, True, products, phi)
+        assert phi[2, 1] == pytest.approx(9.81 * np.sin(0.2))  # (21): sign flipped
 
 
 def test_excitation_supervision() -> None:

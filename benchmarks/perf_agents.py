@@ -1,0 +1,124 @@
+"""Per-step cost of the LQR agents and of a redesign (``python benchmarks/perf_agents.py``).
+
+Observations are recorded first from a closed-loop run of the env (realistic sensors, with an
+estimation window open so that the RLS and the gate run), then replayed into a fresh agent
+while each ``predict`` call is timed with ``time.perf_counter_ns``; the env's own cost is not
+included. The redesign is the compiled eigenvector-method LQR with its verification
+(``agents.lqr._lqr_kernel``), timed in the same process as ``scipy.linalg.solve_continuous_are``
+(the Riccati solution only, no gain and no checks) on the same matrices.
+
+``run(repeats, quick)`` returns rows ``{"name", "median_us", "p99_us", "n", ...}``;
+``benchmarks/perf.py`` imports it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import scipy.linalg
+
+import rip_env  # noqa: F401  (registers the env)
+from agents.fixed_lqr import Q_PAPER, R_PAPER, FixedLQR
+from agents.lqr import _lqr_kernel
+from agents.oracle import OracleLQR
+from agents.self_tuning import SelfTuningLQR
+from rip_env.linear import linear_matrices
+from rip_env.params import TABLE1_SIGMA
+
+TARGETS_US = {"SelfTuningLQR.predict": (10.0, 50.0), "redesign": (50.0, None)}
+
+
+def _record(n: int) -> np.ndarray:
+    env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", max_episode_steps=10**7)
+    agent = SelfTuningLQR(obs_mode="sensors", start_estimation=True, auto_redesign=False)
+    obs, _ = env.reset(seed=0)
+    out = np.empty((n, 4), dtype=np.float32)
+    for k in range(n):
+        out[k] = obs
+        a, _ = agent.predict(obs)
+        obs, _, term, _, _ = env.step(a)
+        if term:
+            obs, _ = env.reset()
+            agent.reset()
+    env.close()
+    return out
+
+
+def _time_predict(make: Any, obs: np.ndarray, repeats: int) -> np.ndarray:
+    samples = []
+    for _ in range(repeats):
+        agent = make()
+        agent.predict(obs[0])  # warm: the first call may compile or fill caches
+        agent.reset()
+        t = np.empty(obs.shape[0], dtype=np.int64)
+        clock = time.perf_counter_ns
+        for k in range(obs.shape[0]):
+            o = obs[k]
+            t0 = clock()
+            agent.predict(o)
+            t[k] = clock() - t0
+        samples.append(t)
+    return np.concatenate(samples) / 1e3
+
+
+def _row(name: str, us: np.ndarray, **extra: Any) -> dict[str, Any]:
+    return {"name": name, "median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
+            "n": int(us.size), **extra}
+
+
+def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
+    """Timing rows (see module docstring); ``quick`` shortens every measurement."""
+    n = 2000 if quick else 10000
+    obs = _record(n)
+    rows = [
+        _row("SelfTuningLQR.predict", _time_predict(
+            lambda: SelfTuningLQR(obs_mode="sensors", start_estimation=True, auto_redesign=False), obs, repeats),
+            note="filters + RLS + gate + feedback, estimation window open"),
+        _row("SelfTuningLQR.predict (balance)", _time_predict(
+            lambda: SelfTuningLQR(obs_mode="sensors"), obs, repeats), note="no estimation window"),
+        _row("FixedLQR.predict", _time_predict(lambda: FixedLQR(obs_mode="sensors"), obs, repeats)),
+        _row("OracleLQR.predict", _time_predict(lambda: OracleLQR(obs_mode="sensors"), obs, repeats)),
+    ]
+    a, b = linear_matrices(TABLE1_SIGMA, 0.435, 9.81)
+    f = np.zeros((1, 4))
+    x = np.zeros((4, 4))
+    poles = np.zeros(4, dtype=np.complex128)
+    _lqr_kernel(a, b, Q_PAPER, R_PAPER, f, x, poles)
+    m = 200 if quick else 1000
+    ours, ref = [], []
+    clock = time.perf_counter_ns
+    for _ in range(repeats):
+        for _ in range(m):
+            t0 = clock()
+            _lqr_kernel(a, b, Q_PAPER, R_PAPER, f, x, poles)
+            ours.append(clock() - t0)
+        for _ in range(max(m // 5, 20)):
+            t0 = clock()
+            scipy.linalg.solve_continuous_are(a, b, Q_PAPER, R_PAPER)
+            ref.append(clock() - t0)
+    ours_us = np.asarray(ours) / 1e3
+    ref_us = np.asarray(ref) / 1e3
+    rows.append(_row("redesign (Hamiltonian eigenvectors + gain + checks)", ours_us,
+                     baseline="scipy.linalg.solve_continuous_are",
+                     baseline_median_us=float(np.median(ref_us)),
+                     ratio=float(np.median(ref_us) / np.median(ours_us))))
+    rows.append(_row("scipy.linalg.solve_continuous_are", ref_us))
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    for r in run(args.repeats, args.quick):
+        extra = f"  (scipy ×{r['ratio']:.1f} slower)" if "ratio" in r else ""
+        print(f"{r['name']:55s} median {r['median_us']:7.2f} µs  p99 {r['p99_us']:7.2f} µs  n={r['n']}{extra}")
+
+
+if __name__ == "__main__":
+    main()
