@@ -25,7 +25,7 @@ step much slower rather than faster. Without JIT (``NUMBA_DISABLE_JIT=1``) the r
 same, much slower.
 
 Memory: each env keeps its block of ``rip_env.backends.sim.NOISE_BLOCK`` noise draws
-(32 KiB), i.e. 32 MiB per 1024 envs.
+(2 KiB) besides its state, i.e. about 3 MiB per 1024 envs in all.
 """
 
 from __future__ import annotations

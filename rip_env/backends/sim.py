@@ -22,8 +22,10 @@ from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import measure, sensor_coefficients
 
-NOISE_BLOCK = 4096
-"""Standard-normal draws taken from the generator at a time."""
+NOISE_BLOCK = 256
+"""Standard-normal draws taken from the generator at a time. Small, because a reset draws a
+whole block (4096 made every reset, hence every autoreset of the vector env, ~20-70 µs
+dearer); large enough that the refill is a negligible part of a step."""
 
 
 def substeps(control_dt: float, physics_dt: float) -> int:
