@@ -61,6 +61,24 @@ def _env(sensors: str, **kw: Any) -> gym.Env:
                     max_episode_steps=10**8, **kw)
 
 
+SCENARIOS: dict[str, dict[str, Any]] = {
+    "default plant, 0 → 0.55 m": {"d_end": 0.55, "t0": 2.0, "duration": 11.0, "steps": 40000,
+                                  "plant": {}, "agent": {}},
+    "frictionless arm (σ6 = 0), 0 → 0.6 m": {"d_end": 0.6, "t0": 2.0, "duration": 12.0, "steps": 40000,
+                                             "plant": {"arm_coulomb": 0.0}, "agent": {"fixed": (0,)}},
+}
+SCENARIOS_NOTE = (
+    "The arm's Coulomb friction (σ6 = 0.1 A) damps the small oscillation that the nominal gain "
+    "leaves unstable beyond d ≈ 0.53 m, so on the default plant the fixed gain survives the ramp; "
+    "on a frictionless arm it does not. There the self-tuning agent estimates σ6 too (only σ1 "
+    "fixed), since its nominal σ6 is wrong for that plant."
+)
+"""Extension scenarios of Figs. 11-13. The arm's Coulomb friction (σ6 = 0.1 A) damps the small
+oscillation that the nominal gain leaves unstable beyond d ≈ 0.53 m, so on the default plant the
+fixed gain survives; without it, it does not. The self-tuning agent there estimates σ6 too
+(only σ1 fixed), since its nominal σ6 is wrong for that plant."""
+
+
 def rollout(env: gym.Env, agent: PerEnvAgent, steps: int, *, seed: int = 0,
             options: dict[str, Any] | None = None, watch_gate: bool = False) -> dict[str, Any]:
     """Run ``agent`` on ``env`` for ``steps`` control periods; returns a record of the run."""
@@ -123,19 +141,22 @@ def eigen_runs(steps: int, tau: float) -> dict[str, Any]:
     return out
 
 
-def extension_run(d_end: float, t0: float, duration: float, steps: int) -> dict[str, Any]:
+def extension_run(d_end: float, t0: float, duration: float, steps: int,
+                  plant: dict[str, float] | None = None, agent: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The self-tuning, fixed and oracle LQR on one extension ramp (the agents get the nominal
+    params; ``plant`` overrides the true plant's fields)."""
     profile = {"profile": "ramp", "start": 0.0, "end": d_end, "t0": t0, "duration": duration}
-    p = PlantParams()
+    true_params = PlantParams().replace(**(plant or {}))
     runs: dict[str, Any] = {}
-    agent = SelfTuningLQR(obs_mode="sensors")
-    runs["self-tuning"] = rollout(_env("realistic", extension=profile), agent, steps, seed=1)
-    runs["self-tuning"]["agent"] = agent
+    st = SelfTuningLQR(obs_mode="sensors", **(agent or {}))
+    runs["self-tuning"] = rollout(_env("realistic", extension=profile, params=true_params), st, steps, seed=1)
+    runs["self-tuning"]["agent"] = st
     for name, ag in (("fixed LQR", FixedLQR(obs_mode="sensors")), ("oracle LQR", OracleLQR(obs_mode="sensors"))):
-        runs[name] = rollout(_env("realistic", extension=profile), ag, steps, seed=1)
+        runs[name] = rollout(_env("realistic", extension=profile, params=true_params), ag, steps, seed=1)
     info = runs["self-tuning"]["info"]
-    f_true = design_gain(sigma(p, info["extension"]), p.arm_length, p.gravity)
+    f_true = design_gain(sigma(true_params, info["extension"]), true_params.arm_length, true_params.gravity)
     runs["oracle_gain"] = f_true
-    runs["gain_err_pct"] = 100 * (agent.gain - f_true) / np.abs(f_true)
+    runs["gain_err_pct"] = 100 * (st.gain - f_true) / np.abs(f_true)
     return runs
 
 
@@ -150,7 +171,7 @@ def hanging_run(steps: int, sensors: str = "realistic") -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------- figures
-def _plots(out: Path, t3: dict[float, Any], eig: dict[str, Any] | None, ext: dict[str, Any]) -> list[str]:
+def _plots(out: Path, t3: dict[float, Any], eig: dict[str, Any] | None, exts: dict[str, Any]) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -195,30 +216,33 @@ def _plots(out: Path, t3: dict[float, Any], eig: dict[str, Any] | None, ext: dic
         plt.close(fig)
         names.append("fig09_10_eigenvalues.png")
     # Figs. 11-13
-    r = ext["self-tuning"]
-    agent: SelfTuningLQR = r["agent"]
-    hist = agent.history
-    est = np.isin(hist["phase"], [PHASES.index("estimate"), PHASES.index("identify")])
-    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
-    series = (("u", "Fig. 11: actuating value u [A]"), ("theta1", "Fig. 12: arm angle θ1 [rad]"),
-              ("theta2", "Fig. 13: pendulum angle θ2 [rad]"), ("d", "extension d [m]"))
-    for ax, (key, title) in zip(axes, series):
-        ax.plot(r["t"], r[key], lw=0.6, label="self-tuning")
-        if key != "u":
-            for other in ("fixed LQR",):
-                o = ext[other]
-                ax.plot(o["t"], o[key], lw=0.6, alpha=0.7, label=f"{other}" + (" (fell)" if not o["up"] else ""))
-        ax.set_ylabel(title, fontsize=8)
-        ymin, ymax = ax.get_ylim()
-        ax.fill_between(hist["t"], ymin, ymax, where=est, color="orange", alpha=0.2, step="mid",
-                        label="estimation window" if key == "u" else None)
-        ax.set_ylim(ymin, ymax)
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    fig.savefig(out / "fig11_13_extension.png", dpi=110)
-    plt.close(fig)
-    names.append("fig11_13_extension.png")
+    for n_s, (title_s, ext) in enumerate(exts.items()):
+        r = ext["self-tuning"]
+        agent: SelfTuningLQR = r["agent"]
+        hist = agent.history
+        est = np.isin(hist["phase"], [PHASES.index("estimate"), PHASES.index("identify")])
+        fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+        series = (("u", "Fig. 11: actuating value u [A]"), ("theta1", "Fig. 12: arm angle θ1 [rad]"),
+                  ("theta2", "Fig. 13: pendulum angle θ2 [rad]"), ("d", "extension d [m]"))
+        for ax, (key, title) in zip(axes, series):
+            ax.plot(r["t"], r[key], lw=0.6, label="self-tuning")
+            if key != "u":
+                o = ext["fixed LQR"]
+                ax.plot(o["t"], o[key], lw=0.6, alpha=0.7,
+                        label="fixed LQR" + ("" if o["up"] else f" (fell at {o['fell_at']:.1f} s)"))
+            ax.set_ylabel(title, fontsize=8)
+            ymin, ymax = ax.get_ylim()
+            ax.fill_between(hist["t"], ymin, ymax, where=est, color="orange", alpha=0.2, step="mid",
+                            label="estimation window" if key == "u" else None)
+            ax.set_ylim(ymin, ymax)
+            ax.legend(fontsize=7, loc="upper right")
+        axes[0].set_title(title_s)
+        axes[-1].set_xlabel("t [s]")
+        fig.tight_layout()
+        name = f"fig11_13_extension_{n_s + 1}.png"
+        fig.savefig(out / name, dpi=110)
+        plt.close(fig)
+        names.append(name)
     return names
 
 
@@ -245,11 +269,11 @@ def main(argv: list[str] | None = None) -> Path:
     t3_real_fixed = {} if quick else table3("realistic", taus, steps3, fixed=(0, 5))
     eig = None if quick else eigen_runs(10000, 0.03)
     if quick:
-        ext = extension_run(0.3, 1.0, 2.0, 12000)
+        exts = {"default plant, 0 → 0.3 m (quick)": extension_run(0.3, 1.0, 2.0, 12000)}
     else:
-        ext = extension_run(0.55, 2.0, 11.0, 40000)
+        exts = {k: extension_run(**v) for k, v in SCENARIOS.items()}
     hang = None if quick else hanging_run(8000)
-    figs = _plots(out, t3_ideal, eig, ext)
+    figs = _plots(out, t3_ideal, eig, exts)
 
     L: list[str] = []
     L.append("# Reproduction of Ratiroch-Anant, Anabuki & Hirata: self-tuning LQR\n")
@@ -299,26 +323,31 @@ def main(argv: list[str] | None = None) -> Path:
         L.append("")
 
     L.append("## Figs. 11-13: extension while balanced (realistic sensors)\n")
-    st = ext["self-tuning"]
-    agent: SelfTuningLQR = st["agent"]
-    d_end = st["info"]["extension"]
-    L.append(f"Extension ramp 0 → {d_end:.3f} m. Outcome per controller:\n")
-    L.append("| controller | stayed up | fell at [s] | max |θ2| [rad] |\n|---|---|---|---|")
-    for name in ("self-tuning", "fixed LQR", "oracle LQR"):
-        r = ext[name]
-        fell = "–" if r["up"] else f"{r['fell_at']:.2f}"
-        L.append(f"| {name} | {'yes' if r['up'] else 'no'} | {fell} | {np.nanmax(np.abs(r['theta2'])):.3f} |")
-    L.append("\nSelf-tuning events:\n")
-    for e in agent.events:
-        extra = f" — gain {np.round(e['gain'], 3).tolist()}" if "gain" in e else ""
-        L.append(f"- t = {e['t']:.2f} s: {e['event']} ({e['reason']}){extra}")
-    L.append("\nFinal gain against the LQR on the true σ at the final length (oracle):\n")
-    L.append("| | F1 | F2 | F3 | F4 |\n|---|---|---|---|---|")
-    L.append(f"| self-tuning | {_fmt(agent.gain, 3)} |")
-    L.append(f"| oracle | {_fmt(ext['oracle_gain'], 3)} |")
-    L.append(f"| error [%] | {_fmt(ext['gain_err_pct'])} |")
-    ok_ext = st["up"] and bool(np.all(np.abs(ext["gain_err_pct"]) <= 5))
-    L.append(f"\nStayed up and every gain entry within 5 % of the oracle: **{'yes' if ok_ext else 'no'}**.\n")
+    L.append(SCENARIOS_NOTE + "\n")
+    ok_ext_all = True
+    for title_s, ext in exts.items():
+        st = ext["self-tuning"]
+        agent: SelfTuningLQR = st["agent"]
+        d_end = st["info"]["extension"]
+        L.append(f"### {title_s}\n")
+        L.append(f"Extension ramp 0 → {d_end:.3f} m (true, at the end). Outcome per controller:\n")
+        L.append("| controller | stayed up | fell at [s] | max |θ2| [rad] |\n|---|---|---|---|")
+        for name in ("self-tuning", "fixed LQR", "oracle LQR"):
+            r = ext[name]
+            fell = "–" if r["up"] else f"{r['fell_at']:.2f}"
+            L.append(f"| {name} | {'yes' if r['up'] else 'no'} | {fell} | {np.nanmax(np.abs(r['theta2'])):.3f} |")
+        L.append("\nSelf-tuning events:\n")
+        for e in agent.events:
+            extra = f" — gain {np.round(e['gain'], 3).tolist()}" if "gain" in e else ""
+            L.append(f"- t = {e['t']:.2f} s: {e['event']} ({e['reason']}){extra}")
+        L.append("\nFinal gain against the LQR on the true σ at the final length (oracle):\n")
+        L.append("| | F1 | F2 | F3 | F4 |\n|---|---|---|---|---|")
+        L.append(f"| self-tuning | {_fmt(agent.gain, 3)} |")
+        L.append(f"| oracle | {_fmt(ext['oracle_gain'], 3)} |")
+        L.append(f"| error [%] | {_fmt(ext['gain_err_pct'])} |")
+        ok_ext = st["up"] and bool(np.all(np.abs(ext["gain_err_pct"]) <= 5))
+        ok_ext_all = ok_ext_all and ok_ext
+        L.append(f"\nStayed up and every gain entry within 5 % of the oracle: **{'yes' if ok_ext else 'no'}**.\n")
 
     if hang is not None:
         L.append("## Section 6 / Table 4: downward identification (task='hanging', realistic sensors)\n")

@@ -163,3 +163,13 @@ def test_bad_options() -> None:
         SelfTuningLQR(fixed=(0, 1, 2, 3, 4, 5))
     with pytest.raises(InvalidOptionError, match="obs_mode"):
         SelfTuningLQR(obs_mode="pixels")
+
+
+def test_paper_benchmark_quick(tmp_path: object) -> None:
+    from benchmarks import paper
+
+    path = paper.main(["--quick", "--out", str(tmp_path)])
+    text = path.read_text(encoding="utf-8")
+    assert "Within 5 % of the paper per entry: **yes**" in text
+    assert "| 0.01 | this code |" in text
+    assert (path.parent / "fig05_parameters.png").stat().st_size > 1000
