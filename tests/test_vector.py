@@ -117,15 +117,17 @@ def test_per_env_reset_options_match_single_envs() -> None:
     # an (N, 4) initial state and a shared randomization drawn from each env's own generator.
     states = np.array([[0.0, 0.0, 0.1 * k, 0.0] for k in range(N)])
     sensors = [{}, {"delay_samples": 1}, {"current_noise_std": 0.1}, {}]
+    plants = [{}, {"extension_mass": 0.25}, {"current_time_constant": 1e-3}, {"arm_travel": 3.0}]
     options = {
         "extension": EXTENSIONS,
         "sensors": sensors,
+        "params": plants,
         "state": states,
         "randomize": {"arm_coulomb": (0.0, 0.1)},
     }
     single_options = [
-        {"extension": EXTENSIONS[k], "sensors": sensors[k], "state": states[k],
-         "randomize": {"arm_coulomb": (0.0, 0.1)}}
+        {"extension": EXTENSIONS[k], "sensors": sensors[k], "params": plants[k],
+         "state": states[k], "randomize": {"arm_coulomb": (0.0, 0.1)}}
         for k in range(N)
     ]
     vec = _make_vec(max_episode_steps=80)
@@ -146,12 +148,17 @@ def test_sensors_mode_and_hanging_task_over_a_noise_block() -> None:
     assert n_term == n_trunc == 0
 
 
-def test_vector_env_equals_gymnasium_sync_vector_env() -> None:
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"control_dt": 2e-3, "physics_dt": 5e-4, "obs_mode": "sensors", "theta2_limit": 0.3}],
+)
+def test_vector_env_equals_gymnasium_sync_vector_env(kwargs: dict[str, Any]) -> None:
     # Gymnasium's SyncVectorEnv over single envs is an independent implementation of the
     # seeding (s + k), the NEXT_STEP autoreset and the info batching.
     horizon, steps = 60, 250
-    vec = _make_vec(max_episode_steps=horizon)
-    sync = gym.make_vec(ENV_ID, num_envs=N, vectorization_mode="sync", max_episode_steps=horizon)
+    vec = _make_vec(max_episode_steps=horizon, **kwargs)
+    sync = gym.make_vec(ENV_ID, num_envs=N, vectorization_mode="sync", max_episode_steps=horizon,
+                        **kwargs)
     assert sync.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     o1, i1 = vec.reset(seed=3)
     o2, i2 = sync.reset(seed=3)
