@@ -678,18 +678,18 @@ class SelfTuningLQR(PerEnvAgent):
         s[3:] = np.maximum(s[3:], 0.0)
         a, b = linear_matrices(s, self.l1, self.g)
         if self.design == "continuous":
+            # the kernel verifies the Riccati residual and that A(σ̂) − B F is stable
             status, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
             if status != 0:
-                return False, f"LQR on A(σ̂) failed (kernel status {status})"
+                return False, f"LQR on A(σ̂) failed (kernel status {status}: see agents.lqr._lqr_kernel)"
             f = self._f[0]
         else:
             try:
                 f = design_gain(s, self.l1, self.g, design="sampled", dt=self.dt)
             except ArithmeticError as e:
                 return False, f"LQR on A(σ̂) failed: {e}"
-        acl = a - b @ f.reshape(1, 4)
-        if not np.all(np.linalg.eigvals(acl).real < 0):
-            return False, "the new gain does not stabilize A(σ̂)"
+            if not np.all(np.linalg.eigvals(a - b @ f.reshape(1, 4)).real < 0):
+                return False, "the new gain does not stabilize A(σ̂)"
         self.gain[:] = f
         self.n_redesigns += 1
         return True, "gate converged, σ̂ plausible, closed loop stable"

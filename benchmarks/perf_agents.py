@@ -7,8 +7,9 @@ included. The redesign is the compiled eigenvector-method LQR with its verificat
 (``agents.lqr._lqr_kernel``), timed in the same process as ``scipy.linalg.solve_continuous_are``
 (the Riccati solution only, no gain and no checks) on the same matrices.
 
-``run(repeats, quick)`` returns rows ``{"name", "median_us", "p99_us", "n", ...}``;
-``benchmarks/perf.py`` imports it.
+``run(repeats, quick)`` returns rows ``{"name", "value" (median µs), "unit", "median_us",
+"p99_us", "n", ...}`` (the redesign row also ``baseline``, ``baseline_value`` [µs] and
+``ratio`` = scipy / ours); ``benchmarks/perf.py`` imports it.
 """
 
 from __future__ import annotations
@@ -28,9 +29,6 @@ from agents.oracle import OracleLQR
 from agents.self_tuning import SelfTuningLQR
 from rip_env.linear import linear_matrices
 from rip_env.params import TABLE1_SIGMA
-
-TARGETS_US = {"SelfTuningLQR.predict": (10.0, 50.0), "redesign": (50.0, None)}
-
 
 def _record(n: int) -> np.ndarray:
     env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", max_episode_steps=10**7)
@@ -65,9 +63,10 @@ def _time_predict(make: Any, obs: np.ndarray, repeats: int) -> np.ndarray:
     return np.concatenate(samples) / 1e3
 
 
-def _row(name: str, us: np.ndarray, **extra: Any) -> dict[str, Any]:
-    return {"name": name, "median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99)),
-            "n": int(us.size), **extra}
+def _row(name: str, us: np.ndarray, unit: str = "µs/step (median)", **extra: Any) -> dict[str, Any]:
+    med = float(np.median(us))
+    return {"name": name, "value": med, "unit": unit, "median_us": med,
+            "p99_us": float(np.percentile(us, 99)), "n": int(us.size), **extra}
 
 
 def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
@@ -77,7 +76,7 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
     rows = [
         _row("SelfTuningLQR.predict", _time_predict(
             lambda: SelfTuningLQR(obs_mode="sensors", start_estimation=True, auto_redesign=False), obs, repeats),
-            note="filters + RLS + gate + feedback, estimation window open"),
+            target="median ≤ 10 µs, p99 ≤ 50 µs", note="filters + RLS + gate + feedback, estimation window open"),
         _row("SelfTuningLQR.predict (balance)", _time_predict(
             lambda: SelfTuningLQR(obs_mode="sensors"), obs, repeats), note="no estimation window"),
         _row("FixedLQR.predict", _time_predict(lambda: FixedLQR(obs_mode="sensors"), obs, repeats)),
@@ -102,11 +101,10 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             ref.append(clock() - t0)
     ours_us = np.asarray(ours) / 1e3
     ref_us = np.asarray(ref) / 1e3
-    rows.append(_row("redesign (Hamiltonian eigenvectors + gain + checks)", ours_us,
+    rows.append(_row("redesign (Hamiltonian eigenvectors + gain + checks)", ours_us, unit="µs (median)",
                      baseline="scipy.linalg.solve_continuous_are",
-                     baseline_median_us=float(np.median(ref_us)),
-                     ratio=float(np.median(ref_us) / np.median(ours_us))))
-    rows.append(_row("scipy.linalg.solve_continuous_are", ref_us))
+                     baseline_value=float(np.median(ref_us)),
+                     ratio=float(np.median(ref_us) / np.median(ours_us)), target="≤ 50 µs"))
     return rows
 
 
@@ -116,7 +114,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     for r in run(args.repeats, args.quick):
-        extra = f"  (scipy ×{r['ratio']:.1f} slower)" if "ratio" in r else ""
+        extra = f"  (scipy {r['baseline_value']:.1f} µs, ×{r['ratio']:.1f} slower)" if "ratio" in r else ""
         print(f"{r['name']:55s} median {r['median_us']:7.2f} µs  p99 {r['p99_us']:7.2f} µs  n={r['n']}{extra}")
 
 
