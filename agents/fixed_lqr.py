@@ -22,7 +22,8 @@ from agents.lqr import lqr, sampled_lqr
 from agents.state_estimator import StateEstimator, estimator_step
 from rip_env.errors import InvalidOptionError
 from rip_env.linear import linear_matrices
-from rip_env.params import PlantParams, sigma
+from rip_env.params import PlantParams
+from rip_env.params import sigma as sigma_at
 
 Q_PAPER = np.diag([1.0, 1.0, 100.0, 1.0])
 """Q of Table 2 and (22), for x = [θ1, θ̇1, θ2, θ̇2]."""
@@ -108,7 +109,7 @@ class FixedLQR(PerEnvAgent):
         self.l1, self.g = self.params.arm_length, self.params.gravity
         self.i_max = self.params.current_max
         self.sigma_design = (
-            np.asarray(sigma, dtype=np.float64).copy() if sigma is not None else globals()["sigma"](self.params, 0.0)
+            np.asarray(sigma, dtype=np.float64).copy() if sigma is not None else sigma_at(self.params, 0.0)
         )
         if gain is not None:
             f = np.asarray(gain, dtype=np.float64).reshape(-1)

@@ -324,6 +324,9 @@ class SelfTuningLQR(PerEnvAgent):
         Bounds of an estimation window [s].
     extension_threshold, settle_band, settle_time, settle_max
         Extension trigger [m] and settling rule [m, s, s].
+    nominal_extension
+        Extension [m] at which ``sigma0`` (the nominal model) holds, default 0. An episode
+        that starts elsewhere triggers a re-tuning at once.
     error_threshold, error_min_power
         Prediction-error trigger (relative, A²); ``error_threshold=None`` disables it.
     retune_period
@@ -370,6 +373,7 @@ class SelfTuningLQR(PerEnvAgent):
         min_estimate_time: float = 2.0,
         max_estimate_time: float = 20.0,
         extension_threshold: float = 0.03,
+        nominal_extension: float = 0.0,
         settle_band: float = 2e-3,
         settle_time: float = 0.3,
         settle_max: float = 1.0,
@@ -447,6 +451,11 @@ class SelfTuningLQR(PerEnvAgent):
         self.min_estimate_time = float(min_estimate_time)
         self.max_estimate_time = float(max_estimate_time)
         self.extension_threshold = float(extension_threshold)
+        if not (isinstance(nominal_extension, (int, float)) and 0.0 <= nominal_extension <= self.params.stroke):
+            raise InvalidOptionError(
+                f"nominal_extension: expected a value in [0, {self.params.stroke}] m, found {nominal_extension!r}"
+            )
+        self.nominal_extension = float(nominal_extension)
         self.settle_band = float(settle_band)
         self.settle_time = float(settle_time)
         self.settle_max = float(settle_max)
@@ -497,7 +506,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._k = 0
         self._phase = "identify" if self.task == "hanging" else "balance"
         self._t_phase = 0.0
-        self._d_design = math.nan
+        self._d_design = self.nominal_extension
         self._d_ref = math.nan
         self._t_ref = 0.0
         self._t_last_design = 0.0
@@ -564,7 +573,6 @@ class SelfTuningLQR(PerEnvAgent):
         sc = self.sc
         sc[S_HOLD] = 1.0 if held else 0.0
         if self._k == 0:
-            self._d_design = d
             self._d_ref, self._t_ref = d, 0.0
         if self._pending_start:
             self._pending_start = False

@@ -52,7 +52,7 @@ def test_kernel_equals_lfilter_and_reference() -> None:
     ref = FilterBank((0, 1, 2), (0.01, 0.02, 0.03), DT)
     out = np.zeros(3)
     for k in range(x.shape[0]):
-        df2t_step.py_func(ref.fb, x[k], out, 0, 3)
+        getattr(df2t_step, "py_func", df2t_step)(ref.fb, x[k], out, 0, 3)
         np.testing.assert_allclose(out, y[k], rtol=1e-12, atol=1e-12)
 
 

@@ -94,7 +94,7 @@ def test_kernel_reference_path_agrees() -> None:
     b = RLS(np.zeros(6), free=[0, 1, 2, 4])
     for phi, y in zip(*_data(rng, 50)):
         a.update(phi, y)
-        rls_update.py_func(b.theta, b.p, b.free, phi, y, b.scal, b.mu, b.lambda_inf, b.trace_max, b.work, b.err)
+        getattr(rls_update, "py_func", rls_update)(b.theta, b.p, b.free, phi, y, b.scal, b.mu, b.lambda_inf, b.trace_max, b.work, b.err)
     np.testing.assert_allclose(a.theta, b.theta, rtol=1e-12)
     np.testing.assert_allclose(a.p, b.p, rtol=1e-10, atol=1e-14)
 

@@ -173,3 +173,13 @@ def test_paper_benchmark_quick(tmp_path: object) -> None:
     assert "Within 5 % of the paper per entry: **yes**" in text
     assert "| 0.01 | this code |" in text
     assert (path.parent / "fig05_parameters.png").stat().st_size > 1000
+
+
+def test_episode_starting_extended_retunes_at_once() -> None:
+    env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", sensors="ideal",
+                   max_episode_steps=10**6, extension=0.3)
+    agent = SelfTuningLQR(obs_mode="sensors", tau_f=0.01)
+    up, _ = _run(env, agent, 200, seed=4)
+    assert up
+    assert agent.events and agent.events[0]["event"] == "trigger"
+    assert agent.phase == "settle"
