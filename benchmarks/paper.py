@@ -294,7 +294,7 @@ def main(argv: list[str] | None = None) -> Path:
         if not res:
             return
         L.append(f"### {title}\n")
-        L.append("| τf [s] | | σ̂1 | σ̂2 | σ̂3 | σ̂4 | σ̂5 | σ̂6 | max |x| | target |\n|---|---|---|---|---|---|---|---|---|---|")
+        L.append("| τf [s] | | σ̂1 | σ̂2 | σ̂3 | σ̂4 | σ̂5 | σ̂6 | max abs | target |\n|---|---|---|---|---|---|---|---|---|---|")
         for tau, r in res.items():
             e = r["err_pct"]
             tgt = TABLE3_TARGET[tau]
@@ -319,7 +319,8 @@ def main(argv: list[str] | None = None) -> Path:
         L.append("| case | gate converged at [s] | paper | final σ̂ errors [%] |\n|---|---|---|---|")
         for label, r in eig.items():
             gt = "never" if math.isnan(r["gate_time"]) else f"{r['gate_time']:.2f}"
-            L.append(f"| {label} | {gt} | ≈ 2 s (Fig. 9; faster in Fig. 10) | {_fmt(r['err_pct'], 1)} |")
+            L.append(f"| {label} | {gt} | ≈ 2 s (Fig. 9; faster in Fig. 10) | "
+                     f"{', '.join(f'{x:.1f}' for x in r['err_pct'])} |")
         L.append("")
 
     L.append("## Figs. 11-13: extension while balanced (realistic sensors)\n")
@@ -331,7 +332,7 @@ def main(argv: list[str] | None = None) -> Path:
         d_end = st["info"]["extension"]
         L.append(f"### {title_s}\n")
         L.append(f"Extension ramp 0 → {d_end:.3f} m (true, at the end). Outcome per controller:\n")
-        L.append("| controller | stayed up | fell at [s] | max |θ2| [rad] |\n|---|---|---|---|")
+        L.append("| controller | stayed up | fell at [s] | max abs θ2 [rad] |\n|---|---|---|---|")
         for name in ("self-tuning", "fixed LQR", "oracle LQR"):
             r = ext[name]
             fell = "–" if r["up"] else f"{r['fell_at']:.2f}"
@@ -359,7 +360,7 @@ def main(argv: list[str] | None = None) -> Path:
         L.append(f"| error vs true [%] | {_fmt(hang['err_pct'], 1)} |")
         if hang["first_gain"] is not None:
             L.append(f"\nFirst gain {np.round(hang['first_gain'], 3).tolist()} against the true-σ design "
-                     f"{np.round(hang['f_true'], 3).tolist()} (errors {_fmt(hang['gain_err_pct'])} %); "
+                     f"{np.round(hang['f_true'], 3).tolist()} (errors {', '.join(f'{x:.2f}' for x in hang['gain_err_pct'])} %); "
                      "the paper's first gain was [-0.98, -1.47, 30.3, 3.33].\n")
         else:
             L.append("\nNo first gain was designed (the gate did not converge).\n")
