@@ -19,7 +19,7 @@ RotaryPendulumExtensible-v0:
   obs_scale: [1.0, 0.2, 5.0, 0.5, 2.0, 0.1]
   randomization:
     nominal_fraction: 0.3
-    extension_max: 0.60   # m: the full stroke, so the benchmark scenarios lie inside the training range
+    extension_max: 0.55   # m: just past the nominal gain's stability limit (0.53 m); stroke 0.60
     extension_profiles: [constant, ramp, step, sinusoid, random_steps]
     params:
       torque_constant: [0.45, 0.55]
