@@ -27,7 +27,9 @@ Phases (``phase``):
 
 - ``"balance"``: feedback with the current gain; the triggers are watched.
 - ``"settle"``: a trigger fired on an extension change; wait until the measured extension has
-  stayed within ``settle_band`` for ``settle_time`` (or ``settle_max`` elapsed).
+  stayed within ``settle_band`` for ``settle_time``, or ``settle_max`` elapsed while it moves
+  slower than ``excite_speed_max`` (a slow ramp is tracked window by window; during a fast one
+  the excitation waits, and an open window pauses).
 - ``"estimate"``: excitation on, RLS on (P reset to p0·I, λ to λ0, σ̂ kept as the prior), gate
   on. When the gate has converged (after at least ``min_estimate_time``), σ̂ is plausible and
   its LQR stabilizes A(σ̂), F is replaced and the excitation fades out → ``"balance"``. After
@@ -327,6 +329,14 @@ class SelfTuningLQR(PerEnvAgent):
     nominal_extension
         Extension [m] at which ``sigma0`` (the nominal model) holds, default 0. An episode
         that starts elsewhere triggers a re-tuning at once.
+    excite_speed_max
+        No estimation window opens (after ``settle_max``) or stays open while the measured
+        extension moves faster than this [m/s]; the window then pauses back to ``"settle"``.
+    emergency_theta2, emergency_min_time
+        Once per window, if |θ2| exceeds ``emergency_theta2`` [rad] at least
+        ``emergency_min_time`` [s] after the window opened, the gain of the current σ̂ is
+        installed at once (same checks as a redesign), the window closes and a confirmation
+        window under the new gain opens ``settle_time`` later.
     error_threshold, error_min_power
         Prediction-error trigger (relative, A²); ``error_threshold=None`` disables it.
     retune_period
@@ -374,6 +384,9 @@ class SelfTuningLQR(PerEnvAgent):
         max_estimate_time: float = 20.0,
         extension_threshold: float = 0.03,
         nominal_extension: float = 0.0,
+        excite_speed_max: float = 0.1,
+        emergency_theta2: float = 0.15,
+        emergency_min_time: float = 0.5,
         settle_band: float = 2e-3,
         settle_time: float = 0.3,
         settle_max: float = 1.0,
@@ -456,6 +469,11 @@ class SelfTuningLQR(PerEnvAgent):
                 f"nominal_extension: expected a value in [0, {self.params.stroke}] m, found {nominal_extension!r}"
             )
         self.nominal_extension = float(nominal_extension)
+        if not (isinstance(excite_speed_max, (int, float)) and excite_speed_max > 0):
+            raise InvalidOptionError(f"excite_speed_max: expected a positive speed [m/s], found {excite_speed_max!r}")
+        self.excite_speed_max = float(excite_speed_max)
+        self.emergency_theta2 = float(emergency_theta2)
+        self.emergency_min_time = float(emergency_min_time)
         self.settle_band = float(settle_band)
         self.settle_time = float(settle_time)
         self.settle_max = float(settle_max)
@@ -507,6 +525,10 @@ class SelfTuningLQR(PerEnvAgent):
         self._phase = "identify" if self.task == "hanging" else "balance"
         self._t_phase = 0.0
         self._d_design = self.nominal_extension
+        self._d_tick = math.nan
+        self._speed = 0.0
+        self._emergency_done = False
+        self._confirm = False
         self._d_ref = math.nan
         self._t_ref = 0.0
         self._t_last_design = 0.0
@@ -597,30 +619,63 @@ class SelfTuningLQR(PerEnvAgent):
         ph = self._phase
         if abs(d - self._d_ref) > self.settle_band:
             self._d_ref, self._t_ref = d, t
+        # extension speed over the last supervision tick, smoothed (time constant ≈ 50 ms)
+        if math.isfinite(self._d_tick):
+            v = abs(d - self._d_tick) / (10.0 * self.dt)
+            self._speed += 0.2 * (v - self._speed)
+        self._d_tick = d
+        too_fast = self._speed > self.excite_speed_max
         if ph == "balance":
-            reason = None
-            if abs(d - self._d_design) > self.extension_threshold:
-                reason = f"extension moved {self._d_design:.3f} → {d:.3f} m"
-                self._set_phase("settle")
+            reason, action = None, None
+            if self._confirm and t - self._t_last_design >= self.settle_time:
+                self._confirm = False
+                reason, action = "confirm the emergency redesign", "estimate"
+            elif abs(d - self._d_design) > self.extension_threshold:
+                reason, action = f"extension moved {self._d_design:.3f} → {d:.3f} m", "settle"
             elif self.error_threshold is not None and self.sc[S_Y2] > self.error_min_power and (
                 self.sc[S_ERR2] > self.error_threshold * self.sc[S_Y2]
             ):
-                reason = f"prediction error ratio {self.sc[S_ERR2] / self.sc[S_Y2]:.3g}"
-                self._start_estimation(reason)
+                reason, action = f"prediction error ratio {self.sc[S_ERR2] / self.sc[S_Y2]:.3g}", "estimate"
             elif self.retune_period is not None and t - self._t_last_design >= self.retune_period:
-                reason = "periodic"
-                self._start_estimation(reason)
+                reason, action = "periodic", "estimate"
             if reason is not None:
                 self.events.append({"t": t, "event": "trigger", "reason": reason})
+                if action == "settle":
+                    self._set_phase("settle")
+                else:
+                    self._start_estimation(reason)
         elif ph == "settle":
-            if t - self._t_ref >= self.settle_time or t - self._t_phase >= self.settle_max:
+            if t - self._t_ref >= self.settle_time or (t - self._t_phase >= self.settle_max and not too_fast):
                 self._start_estimation("extension settled" if t - self._t_ref >= self.settle_time else "settle timeout")
         elif ph in ("estimate", "identify"):
+            if ph == "estimate" and too_fast:
+                # a fast-moving extension makes the old gain and the estimate both stale, and the
+                # excitation on top of that topples the pendulum: pause until it slows down
+                self.sc[S_ESTIMATE] = 0.0
+                self.sc[S_EXC_TARGET] = 0.0
+                self._set_phase("settle")
+                self.events.append({"t": t, "event": "window paused",
+                                    "reason": f"extension moving at {self._speed:.3f} m/s"})
+                return
             elapsed = t - self._t_phase
+            if (
+                self.auto_redesign and ph == "estimate" and not self._emergency_done
+                and abs(self.estimator.xhat[2]) > self.emergency_theta2 and elapsed >= self.emergency_min_time
+            ):
+                # the old gain is visibly failing under the excitation: switch to the gain of the
+                # current estimate now (if plausible and stabilizing)
+                self._emergency_done = True
+                ok, why = self.try_redesign()
+                if ok:
+                    # stop exciting now; a confirmation window under the new gain follows
+                    self._end_estimation(True, f"emergency at |θ2| = {abs(self.estimator.xhat[2]):.3f} rad: {why}")
+                    self._confirm = True
+                    return
+                self.events.append({"t": t, "event": "emergency redesign refused", "reason": why})
             if self.auto_redesign and elapsed >= self.min_estimate_time and self.gate.converged:
                 ok, why = self.try_redesign()
                 if ok:
-                    self._end_estimation(True, why)
+                    self._end_estimation(True, "gate converged, " + why)
                     return
                 if not self.events or self.events[-1].get("reason") != why:
                     self.events.append({"t": t, "event": "redesign refused", "reason": why})
@@ -639,6 +694,7 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_EXC_TARGET] = sc[S_EXC_AMP]
         sc[S_EXC_T] = 0.0
         self._d_est0 = self._d_ref
+        self._emergency_done = False
         self._set_phase("identify" if self.task == "hanging" and self.first_gain is None else "estimate")
         self.events.append({"t": self.time, "event": "estimate", "reason": reason})
 
@@ -700,7 +756,7 @@ class SelfTuningLQR(PerEnvAgent):
                 return False, "the new gain does not stabilize A(σ̂)"
         self.gain[:] = f
         self.n_redesigns += 1
-        return True, "gate converged, σ̂ plausible, closed loop stable"
+        return True, "σ̂ plausible, closed loop stable"
 
     # ------------------------------------------------------------------ history
     def _record(self, u: float, d: float) -> None:

@@ -66,6 +66,9 @@ SCENARIOS: dict[str, dict[str, Any]] = {
                                   "plant": {}, "agent": {}},
     "frictionless arm (σ6 = 0), 0 → 0.6 m": {"d_end": 0.6, "t0": 2.0, "duration": 12.0, "steps": 40000,
                                              "plant": {"arm_coulomb": 0.0}, "agent": {"fixed": (0,)}},
+    "frictionless arm, fast ramp 0 → 0.6 m in 3 s (drive speed limit)": {
+        "d_end": 0.6, "t0": 2.0, "duration": 3.0, "steps": 20000,
+        "plant": {"arm_coulomb": 0.0}, "agent": {"fixed": (0,)}},
 }
 SCENARIOS_NOTE = (
     "The arm's Coulomb friction (σ6 = 0.1 A) damps the small oscillation that the nominal gain "

@@ -183,3 +183,21 @@ def test_episode_starting_extended_retunes_at_once() -> None:
     assert up
     assert agent.events and agent.events[0]["event"] == "trigger"
     assert agent.phase == "settle"
+
+
+def test_fast_extension_waits_then_recovers() -> None:
+    # the drive's full speed (0.2 m/s) to 0.6 m on a frictionless arm, where the nominal gain is
+    # unstable: no window while the extension moves fast; the window at 0.6 m has to install a
+    # new gain before the excitation topples the old loop (emergency rule)
+    p = PlantParams(arm_coulomb=0.0)
+    env = gym.make(
+        "RotaryPendulumExtensible-v0", obs_mode="sensors", params=p, max_episode_steps=10**6,
+        extension={"profile": "ramp", "start": 0.0, "end": 0.6, "t0": 1.0, "duration": 3.0},
+    )
+    agent = SelfTuningLQR(obs_mode="sensors", fixed=(0,))
+    up, info = _run(env, agent, 12000, seed=0)
+    assert up, agent.events
+    opened = [e["t"] for e in agent.events if e["event"] == "estimate"]
+    assert opened and opened[0] > 4.0  # only after the ramp (1 s → 4 s)
+    f_true = design_gain(info["sigma"], p.arm_length, p.gravity)
+    assert np.all(np.abs(agent.gain - f_true) <= 0.05 * np.abs(f_true)), (agent.gain, f_true)
