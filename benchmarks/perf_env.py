@@ -9,6 +9,9 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 - vector env env-steps/s at 1024 envs (``gym.make_vec(..., vectorization_mode=
   "vector_entry_point")``, one thread, and with ``parallel=True`` on numba's threads) against
   Gymnasium's ``CartPoleVectorEnv(num_envs=1024)``; both autoreset internally.
+- physics floor: ``rip_env.dynamics.advance_batch`` alone (the plant's RK4 for 1024 envs: no
+  sensors, task, info, autoreset or Python) against the same ``CartPoleVectorEnv``: the
+  ratio the vector env could reach on one thread if everything but the physics were free.
 - cost growth: µs per vector step and env-steps/s for N = 1, 16, 256, 1024, 4096, with
   ``CartPoleVectorEnv`` at the same N.
 - first call: a fresh interpreter that imports the package, builds the single env and the
@@ -177,6 +180,29 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             ratio=ours_v / cp, target=">= 1.0" if not parallel else "",
         ))
         env.close()
+
+    from rip_env.dynamics import advance_batch
+    from rip_env.params import PlantParams, kernel_coefficients
+
+    c = np.tile(kernel_coefficients(PlantParams()), (VECTOR_N, 1))
+    x = np.zeros((VECTOR_N, 4))
+    x[:, 2] = 0.01
+    ext = np.zeros((VECTOR_N, 3))
+    cur, cmd, target = np.zeros(VECTOR_N), np.zeros(VECTOR_N), np.zeros(VECTOR_N)
+
+    def physics() -> float:
+        advance_batch(c, x, ext, cur, cmd, target, 1e-3, 1)
+        t0 = time.perf_counter()
+        for _ in range(vec_steps):
+            advance_batch(c, x, ext, cur, cmd, target, 1e-3, 1)
+        return vec_steps * VECTOR_N / (time.perf_counter() - t0)
+
+    floor, cp = _median_rates(physics, cp_rate, repeats)
+    rows.append(_row(
+        f"physics floor: dynamics.advance_batch alone, {VECTOR_N} envs, 1 thread", floor,
+        "env-steps/s", baseline=f"CartPoleVectorEnv({VECTOR_N}), 1 thread", baseline_value=cp,
+        ratio=floor / cp,
+    ))
 
     for n in GROWTH_N:
         steps = max(5, (20_000 if quick else 200_000) // n)

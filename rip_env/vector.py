@@ -24,8 +24,8 @@ side in separate processes, and on a busy machine threads that wait for each oth
 step much slower rather than faster. Without JIT (``NUMBA_DISABLE_JIT=1``) the results are the
 same, much slower.
 
-Memory: each env keeps its block of ``rip_env.backends.sim.NOISE_BLOCK`` noise draws
-(2 KiB) besides its state, i.e. about 3 MiB per 1024 envs in all.
+Memory: each env's batch state is about 2.5 KiB (mostly its block of
+``rip_env.backends.sim.NOISE_BLOCK`` noise draws), plus its private single env.
 """
 
 from __future__ import annotations
@@ -130,6 +130,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             raise InvalidOptionError(
                 f"render_mode: expected None (render a single env instead), found {render_mode!r}"
             )
+        if not isinstance(parallel, bool):
+            raise InvalidOptionError(f"parallel: expected True or False, found {parallel!r}")
         n = int(num_envs)
         self.num_envs = n
         self.render_mode = None
@@ -177,7 +179,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._wave[:, 1] = 1.0
         self._cfg = np.zeros((n, N_TASK_COEFFS))
         self._last = np.zeros((n, 4))
-        self._rngs: list[np.random.Generator] = [env.np_random for env in self._envs]
+        # Each env's generator, taken from its single env at every reset.
+        self._rngs: list[np.random.Generator | None] = [None] * n
         self._active = np.ones(n, dtype=np.bool_)
         self._prev_done = np.zeros(n, dtype=np.bool_)
         self._n_done = 0
@@ -185,8 +188,6 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._needs_reset = True
         self._mask = np.ones(n, dtype=np.bool_)
         self._mask.flags.writeable = False
-        if not isinstance(parallel, bool):
-            raise InvalidOptionError(f"parallel: expected True or False, found {parallel!r}")
         self.parallel = parallel
         self._kernel = batch_step_parallel if parallel else batch_step
 
@@ -358,7 +359,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._active[resets] = False
         if self._n_refill:
             for k in np.flatnonzero(self._active & (self._noise_index == NOISE_BLOCK)):
-                self._noise[k] = self._rngs[k].standard_normal(NOISE_BLOCK)
+                rng = cast(np.random.Generator, self._rngs[k])
+                self._noise[k] = rng.standard_normal(NOISE_BLOCK)
                 self._noise_index[k] = 0
         obs = np.empty((n, self._obs_dim), dtype=np.float32)
         rew = np.empty(n)

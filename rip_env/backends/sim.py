@@ -1,8 +1,9 @@
 """The simulated backend: the nonlinear plant of ``rip_env.dynamics`` behind the sensor model.
 
-Each control period is one call of the fused kernel ``rip_env.core.sim_step`` (plant, then
-sensors), the kernel the vector env runs for each of its envs. Without JIT
-(``NUMBA_DISABLE_JIT=1``) the results are the same, only slower.
+Each control period is one call of the fused kernel ``rip_env.core.sim_step``: the plant
+kernel ``rip_env.dynamics.advance`` then ``rip_env.core.sense`` (sensors and delay), the two
+kernels the vector env runs for each of its envs. Without JIT (``NUMBA_DISABLE_JIT=1``) the
+results are the same, only slower.
 
 Sensor noise is drawn from the env's generator in blocks of ``NOISE_BLOCK`` standard normals
 (one block at reset, the next when a block is used up), which keeps the per-step cost low
