@@ -34,14 +34,17 @@ Phases (``phase``):
   on. When the gate has converged (after at least ``min_estimate_time``), σ̂ is plausible and
   its LQR stabilizes A(σ̂), F is replaced and the excitation fades out → ``"balance"``. After
   ``max_estimate_time`` without that, the window closes with the old gain (logged in
-  ``events``).
+  ``events``). Emergency rule: if |θ2| exceeds ``emergency_theta2`` (0.15 rad) at least
+  ``emergency_min_time`` (0.5 s) into a window — the old gain failing under the excitation — the
+  gain of the running estimate is installed at once (same checks), the window closes and a
+  confirmation window under the new gain opens ``settle_time`` later.
 - ``"identify"`` (task ``"hanging"``): the pendulum hangs; an arm PD keeps θ1 near 0 while the
   excitation runs; regressor (21). On convergence the first upright gain is designed from σ̂
   (section 6) → ``"hanging"``: the arm PD holds the pendulum down with the designed gain
   ready (this agent has no swing-up).
 
 Triggers in ``"balance"``: the measured extension moved by more than ``extension_threshold``
-since the last design; the normalized model prediction error (EWMA of ‖y − Φᵀσ̂‖² over EWMA of
+since the last design; the extension came to rest after a design made while it moved; the normalized model prediction error (EWMA of ‖y − Φᵀσ̂‖² over EWMA of
 ‖y‖², time constant 1 s) exceeds ``error_threshold`` while the filtered current carries more
 than ``error_min_power`` A²; optionally every ``retune_period`` s.
 
@@ -529,6 +532,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._speed = 0.0
         self._emergency_done = False
         self._confirm = False
+        self._designed_moving = False
         self._d_ref = math.nan
         self._t_ref = 0.0
         self._t_last_design = 0.0
@@ -632,6 +636,10 @@ class SelfTuningLQR(PerEnvAgent):
                 reason, action = "confirm the emergency redesign", "estimate"
             elif abs(d - self._d_design) > self.extension_threshold:
                 reason, action = f"extension moved {self._d_design:.3f} → {d:.3f} m", "settle"
+            elif self._designed_moving and t - self._t_ref >= self.settle_time:
+                # the last design was made on a moving extension; refine it now that it rests
+                self._designed_moving = False
+                reason, action = "extension at rest after a design made while it moved", "estimate"
             elif self.error_threshold is not None and self.sc[S_Y2] > self.error_min_power and (
                 self.sc[S_ERR2] > self.error_threshold * self.sc[S_Y2]
             ):
@@ -702,6 +710,7 @@ class SelfTuningLQR(PerEnvAgent):
         sc = self.sc
         sc[S_ESTIMATE] = 0.0
         sc[S_EXC_TARGET] = 0.0
+        self._designed_moving = success and abs(self._d_ref - self._d_est0) > self.settle_band
         self._d_design = self._d_ref
         self._t_last_design = self.time
         if self.task == "hanging" and self.first_gain is None:
