@@ -11,10 +11,12 @@ Writes ``report.md`` and PNG figures into ``results/paper/`` (default):
 - Fig. 5: parameter transitions (τf = 0.02, noise-free).
 - Figs. 9/10: eigenvalue transitions with the realistic sensors, all parameters free against
   σ1 and σ6 fixed; the gate's convergence time against the paper's 2 s.
-- Figs. 11-13: a self-tuning run in which the pendulum is extended from 0 to 0.55 m while
-  balanced (beyond the nominal gain's stability limit d ≈ 0.53 m): actuating value, arm and
-  pendulum angles with the estimation windows marked; the final gain against the LQR designed
-  on the true σ at the final length (the oracle), and the fixed-gain LQR on the same scenario.
+- Figs. 11-13: self-tuning runs in which the pendulum is extended while balanced beyond the
+  nominal gain's linear stability limit d ≈ 0.53 m (``SCENARIOS``: 0 → 0.55 m on the default
+  plant, 0 → 0.6 m slowly and at the drive's full speed on a frictionless arm): actuating
+  value, arm and pendulum angles with the estimation windows marked; the final gain against
+  the LQR designed on the true σ at the final length (the oracle), and the fixed-gain LQR on
+  the same scenario.
 - Section 6 / Table 4: the downward identification (task "hanging") and its first gain.
 
 The true σ (``info["sigma"]``) is used here only for scoring. ``--quick`` runs a shortened
