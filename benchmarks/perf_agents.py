@@ -105,6 +105,17 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
                      baseline="scipy.linalg.solve_continuous_are",
                      baseline_value=float(np.median(ref_us)),
                      ratio=float(np.median(ref_us) / np.median(ours_us)), target="≤ 50 µs"))
+    agent = SelfTuningLQR(obs_mode="sensors")
+    sig = np.asarray(TABLE1_SIGMA) * np.array([1.0, 2.0, 1.4, 1.0, 1.0, 1.0])
+    agent.try_redesign(sig)
+    full = []
+    for _ in range(repeats):
+        for _ in range(m):
+            t0 = clock()
+            agent.try_redesign(sig)
+            full.append(clock() - t0)
+    rows.append(_row("SelfTuningLQR.try_redesign (plausibility + A(σ̂) + LQR)", np.asarray(full) / 1e3,
+                     unit="µs (median)", note="the extra cost of the one predict call that redesigns"))
     return rows
 
 
