@@ -237,13 +237,16 @@ def train(
 
     # Ship the final model unless the periodic evaluation saw a better one.
     final_score = _sb3_nominal_return(model, cfg, episodes=10, seed=seed + 2_000_000)
-    chosen, chosen_score = "final", final_score
+    chosen, chosen_score, chosen_step = "final", final_score, int(model.num_timesteps)
     best_zip = run_dir / "best" / "best_model.zip"
     if best_zip.exists():
         best = cls.load(best_zip, device="cpu")
         best_score = _sb3_nominal_return(best, cfg, episodes=10, seed=seed + 2_000_000)
         if best_score > final_score:
-            model, chosen, chosen_score = best, "best-eval", best_score
+            means = [float(np.mean(r)) for r in eval_cb.evaluations_results]
+            # EvalCallback keeps the first evaluation that reached the best mean.
+            step = int(eval_cb.evaluations_timesteps[int(np.argmax(means))])
+            model, chosen, chosen_score, chosen_step = best, "best-eval", best_score, step
     model.save(out / f"{algo}.zip")
     policy = NumpyPolicy.from_sb3(model, cfg["obs_scale"])
     policy.save(out / f"{algo}.npz")
@@ -264,6 +267,7 @@ def train(
         "timesteps": timesteps,
         "wall_time_s": round(wall, 1),
         "shipped": chosen,
+        "shipped_timestep": chosen_step,
         "shipped_return_10ep": round(float(chosen_score), 3),
         "versions": versions(),
         "config": {"env": e, "randomization": cfg.get("randomization"), algo: cfg[algo]},

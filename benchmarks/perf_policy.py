@@ -141,12 +141,14 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=5)
     args = p.parse_args()
     rows = run(repeats=args.repeats, quick=args.quick)
-    print("| path | median µs | p99 µs | ×faster than SB3 | max |Δa| A |")
-    print("|---|---:|---:|---:|---:|")
+    print("| path | median µs | p99 µs | deciding calls median / p99 µs | ×faster than SB3 | max abs Δa A |")
+    print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
+        decide = f"{r['decision_median_us']} / {r['decision_p99_us']}" if "decision_median_us" in r else ""
+        diff = f"{r['max_abs_diff_A']:.1e}" if "max_abs_diff_A" in r else ""
         print(
-            f"| {r['name']} | {r['median_us']} | {r['p99_us']} | {r.get('speedup_vs_sb3', '')} "
-            f"| {r.get('max_abs_diff_A', '')} |"
+            f"| {r['name']} | {r['median_us']} | {r['p99_us']} | {decide} "
+            f"| {r.get('speedup_vs_sb3', '')} | {diff} |"
         )
     for r in rows:
         print(json.dumps(r))
