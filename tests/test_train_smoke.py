@@ -54,6 +54,12 @@ def test_training_smoke_run_writes_a_loadable_model(tiny_config: Path, tmp_path:
     np.testing.assert_allclose(NumpyPolicy.load(out / f"{algo}.npz")(raw), expected, rtol=0, atol=2e-5)
     r = evaluate(out / algo, episodes=1, control_dt=1e-3, obs_mode="sensors", config=tiny_config)
     assert r["control_dt"] == 1e-3 and 0.0 <= r["success_rate"] <= 1.0
+    args = ["--evaluate", str(out / algo), "--episodes", "1", "--scenario", "nominal,step-0-0.5",
+            "--config", str(tiny_config), "--record"]
+    assert main(args) == 0
+    recorded = json.loads(meta_path.read_text())["evaluation"]
+    assert {"nominal", "step-0-0.5"} <= set(recorded)
+    assert recorded["step-0-0.5"]["extension"]["profile"] == "step"
 
 
 def test_same_seed_gives_the_same_weights(tiny_config: Path, tmp_path: Path) -> None:
