@@ -124,7 +124,7 @@ def deploy(
         control_dt=control_dt, place=place, log_path=log_path, max_episode_steps=steps_max,
         **(backend_kwargs or {}),
     )
-    backend: Any = env.unwrapped._backend  # the HardwareBackend, for its timing histories
+    backend: Any = env.unwrapped.backend  # the HardwareBackend, for its timing histories
     report = DeployReport(agent=agent_name, log_path=backend.log_path)
     compute = np.empty(steps_max)
     interval = np.empty(steps_max)

@@ -491,6 +491,11 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         """The plant parameters of the current episode (after overrides and randomization)."""
         return self._episode_params
 
+    @property
+    def backend(self) -> Backend:
+        """The backend behind this env (``SimBackend`` or ``HardwareBackend``)."""
+        return self._backend
+
     def __getstate__(self) -> dict[str, Any]:
         # Renderers and hardware ports do not pickle; a copied env starts without them.
         state = self.__dict__.copy()
