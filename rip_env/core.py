@@ -172,30 +172,71 @@ def step_block(
     ``max_steps <= 0``) and info[k] (``N_INFO`` columns). Returns (envs done, envs whose
     noise block is used up).
     """
+    # Each env's rows are copied element by element into small per-block scratch arrays that
+    # the kernels (advance, measure, task_step, sigma_at) work on, instead of passing them row
+    # views (x[k], ...): every view is an array structure with a reference count, and at ~10
+    # views per env that bookkeeping cost more than the sensor and task arithmetic (the batch
+    # step took 347 us at 1024 envs with views, 239 us without). Same kernels, same order.
     u = np.empty(hi - lo)
+    cf = np.empty(cfg.shape[1])
+    ob = np.empty(obs.shape[1], dtype=np.float32)
+    cc = np.empty(c.shape[1])
+    xx = np.empty(4)
+    ee = np.empty(3)
+    ss = np.empty(sc.shape[1])
+    oo = np.empty(4)
+    sg = np.empty(6)
     for k in range(lo, hi):
         if active[k]:
             imax = c[k, K_IMAX]
             u[k - lo] = min(max(actions[k, 0], -imax), imax)
             n = n_points[k]
-            info[k, 1] = profile_value(
-                times[k, :n], values[k, :n], wave[k, 0], wave[k, 1], wave[k, 2],
-                steps[k] * control_dt,
-            )
+            if n == 1 and wave[k, 0] == 0.0:
+                # A constant profile: profile_value returns values[0] for every t >= 0.
+                info[k, 1] = values[k, 0]
+            else:
+                info[k, 1] = profile_value(
+                    times[k, :n], values[k, :n], wave[k, 0], wave[k, 1], wave[k, 2],
+                    steps[k] * control_dt,
+                )
     for k in range(lo, hi):
         if active[k]:
-            current[k] = advance(c[k], x[k], ext[k], current[k], u[k - lo], info[k, 1], h, n_sub)
+            for j in range(cc.shape[0]):
+                cc[j] = c[k, j]
+            for j in range(4):
+                xx[j] = x[k, j]
+            for j in range(3):
+                ee[j] = ext[k, j]
+            current[k] = advance(cc, xx, ee, current[k], u[k - lo], info[k, 1], h, n_sub)
+            for j in range(4):
+                x[k, j] = xx[j]
+            for j in range(3):
+                ext[k, j] = ee[j]
     n_done = 0
     n_refill = 0
     for k in range(lo, hi):
         if active[k]:
-            m0, m1, m2, m3 = sense(
-                sc[k], x[k], ext[k], current[k], noise[k], noise_index[k], out[k], held[k],
-                delay[k],
-            )
+            # rip_env.core.sense on row k: with the delay the previous sample is reported.
+            h0, h1, h2, h3 = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
+            for j in range(ss.shape[0]):
+                ss[j] = sc[k, j]
+            for j in range(4):
+                xx[j] = x[k, j]
+            measure(ss, xx, current[k], ext[k, 0], noise[k, noise_index[k]], oo)
+            for j in range(4):
+                out[k, j] = oo[j]
+            if delay[k]:
+                held[k, 0], held[k, 1], held[k, 2], held[k, 3] = h0, h1, h2, h3
+                m0, m1, m2, m3 = h0, h1, h2, h3
+            else:
+                m0, m1, m2, m3 = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
             noise_index[k] += 1
             steps[k] += 1
-            r, done = task_step(cfg[k], last[k, 0], last[k, 1], m0, m1, m2, m3, u[k - lo], obs[k])
+            for j in range(cf.shape[0]):
+                cf[j] = cfg[k, j]
+            r, done = task_step(cf, last[k, 0], last[k, 1], m0, m1, m2, m3, u[k - lo], ob)
+            for j in range(ob.shape[0]):
+                obs[k, j] = ob[j]
             last[k, 0] = m0
             last[k, 1] = m1
             last[k, 2] = m2
@@ -203,10 +244,14 @@ def step_block(
             rew[k] = r
             term[k] = done
             trunc[k] = max_steps > 0 and steps[k] >= max_steps
-            # Element by element: slice views cost more than the writes here.
             info[k, 0] = steps[k] * control_dt
-            sigma_at(c[k], ext[k, 0], info[k, 2:8])
-            info[k, 8] = ext[k, 0]
+            for j in range(cc.shape[0]):
+                cc[j] = c[k, j]
+            d = ext[k, 0]
+            sigma_at(cc, d, sg)
+            for j in range(6):
+                info[k, 2 + j] = sg[j]
+            info[k, 8] = d
             info[k, 9] = ext[k, 1]
             for j in range(4):
                 info[k, 10 + j] = x[k, j]

@@ -246,8 +246,24 @@ def advance_batch(
 ) -> None:
     """``advance`` for N plants: c (N, N_COEFFS), x (N, 4), ext (N, 3), current, i_cmd,
     d_target (N,). All arrays are updated in place."""
+    # Each env's rows go through small scratch arrays, copied element by element, rather than
+    # as row views (c[k], ...): a view is an array structure with a reference count, whose
+    # bookkeeping costs a noticeable part of one plant's step.
+    cc = np.empty(c.shape[1])
+    xx = np.empty(4)
+    ee = np.empty(3)
     for k in range(x.shape[0]):
-        current[k] = advance(c[k], x[k], ext[k], current[k], i_cmd[k], d_target[k], h, n_sub)
+        for j in range(cc.shape[0]):
+            cc[j] = c[k, j]
+        for j in range(4):
+            xx[j] = x[k, j]
+        for j in range(3):
+            ee[j] = ext[k, j]
+        current[k] = advance(cc, xx, ee, current[k], i_cmd[k], d_target[k], h, n_sub)
+        for j in range(4):
+            x[k, j] = xx[j]
+        for j in range(3):
+            ext[k, j] = ee[j]
 
 
 def forward_dynamics(
