@@ -9,7 +9,8 @@ plus the one-sample delay), which the simulated backend runs each control period
 makes through its backend. Fusing them into one compiled call per step is what makes the
 simulator fast: the Python overhead of a call is paid once per step, not once per kernel.
 
-The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``first_nonfinite``)
+The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``batch_reset``,
+``first_nonfinite``)
 are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
 modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them.
 ``batch_step_parallel`` is the same loop as ``batch_step`` compiled with ``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so
@@ -55,7 +56,7 @@ from rip_env.extension import profile_value
 from rip_env.jitcache import source_stamp
 from rip_env.params import K_IMAX, K_S1, K_S4, K_S5, K_S6, K_S20, K_S21, K_S22, K_S30, K_S31
 from rip_env.sensors import measure
-from rip_env.task import task_step
+from rip_env.task import observation, task_step
 
 # The small kernels of the batch loop are inlined into it at numba's IR level: a call that
 # passes array views costs more than these kernels' work (refcounts, exploded structures).
@@ -263,7 +264,109 @@ def step_block(
     return n_done, n_refill
 
 
-def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
+@numba.njit(nogil=True)
+def reset_rows(
+    ks: NDArray[np.int64],
+    draws: NDArray[np.float64],
+    x_low: float,
+    x_width: float,
+    x_fixed: NDArray[np.float64],
+    c0: NDArray[np.float64],
+    sc0: NDArray[np.float64],
+    delay0: NDArray[np.bool_],
+    cfg0: NDArray[np.float64],
+    times0: NDArray[np.float64],
+    values0: NDArray[np.float64],
+    n_points0: NDArray[np.int64],
+    wave0: NDArray[np.float64],
+    target0: NDArray[np.float64],
+    c: NDArray[np.float64],
+    sc: NDArray[np.float64],
+    x: NDArray[np.float64],
+    ext: NDArray[np.float64],
+    current: NDArray[np.float64],
+    steps: NDArray[np.int64],
+    noise: NDArray[np.float64],
+    noise_index: NDArray[np.int64],
+    out: NDArray[np.float64],
+    held: NDArray[np.float64],
+    delay: NDArray[np.bool_],
+    times: NDArray[np.float64],
+    values: NDArray[np.float64],
+    n_points: NDArray[np.int64],
+    wave: NDArray[np.float64],
+    cfg: NDArray[np.float64],
+    last: NDArray[np.float64],
+    obs: NDArray[np.float32],
+    info: NDArray[np.float64],
+) -> None:
+    """Reset envs ``ks`` to their default episode (no reset options), as the single env does.
+
+    For the j-th env k = ks[j]: the default plant, sensor, task and profile rows (``*0``, one
+    row per env, layout of the module docstring) replace the episode's; the initial state is
+    x_low + x_width·draws[j] (the single env's ``uniform(-init_noise, init_noise, 4)``, whose
+    value is low + (high - low)·u for the standard uniforms u its generator draws) or, with
+    ``x_width < 0``, ``x_fixed`` (the hanging task); the extension starts at rest at
+    target0[k]; the current and the step count are 0; ``noise[k]`` must already hold the
+    reset's fresh block of standard normals. Then the first measurement (noise[k, 0], no
+    delay yet: the single backend's reset) gives last[k], held[k], obs[k] (rates 0) and
+    info[k] (``N_INFO`` columns, as ``step_block`` writes them).
+    """
+    cc = np.empty(c.shape[1])
+    xx = np.empty(4)
+    ss = np.empty(sc.shape[1])
+    oo = np.empty(4)
+    cf = np.empty(cfg.shape[1])
+    ob = np.empty(obs.shape[1], dtype=np.float32)
+    sg = np.empty(6)
+    for j in range(ks.shape[0]):
+        k = ks[j]
+        for i in range(cc.shape[0]):
+            cc[i] = c0[k, i]
+            c[k, i] = cc[i]
+        for i in range(ss.shape[0]):
+            ss[i] = sc0[k, i]
+            sc[k, i] = ss[i]
+        for i in range(cf.shape[0]):
+            cf[i] = cfg0[k, i]
+            cfg[k, i] = cf[i]
+        delay[k] = delay0[k]
+        m = n_points0[k]
+        for i in range(m):
+            times[k, i] = times0[k, i]
+            values[k, i] = values0[k, i]
+        n_points[k] = m
+        for i in range(3):
+            wave[k, i] = wave0[k, i]
+        for i in range(4):
+            xx[i] = x_low + x_width * draws[j, i] if x_width >= 0.0 else x_fixed[i]
+            x[k, i] = xx[i]
+        d = target0[k]
+        ext[k, 0], ext[k, 1], ext[k, 2] = d, 0.0, 0.0
+        current[k] = 0.0
+        steps[k] = 0
+        measure(ss, xx, 0.0, d, noise[k, 0], oo)
+        noise_index[k] = 1
+        for i in range(4):
+            out[k, i] = oo[i]
+            held[k, i] = oo[i]
+            last[k, i] = oo[i]
+        observation(cf, oo[0], 0.0, oo[1], 0.0, oo[2], oo[3], ob)
+        for i in range(ob.shape[0]):
+            obs[k, i] = ob[i]
+        info[k, 0] = 0.0
+        info[k, 1] = d
+        sigma_at(cc, d, sg)
+        for i in range(6):
+            info[k, 2 + i] = sg[i]
+        info[k, 8] = d
+        info[k, 9] = 0.0
+        for i in range(4):
+            info[k, 10 + i] = xx[i]
+        info[k, 14] = 0.0
+
+
+def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
     """Build the cached kernels called from Python (``stamp``: see ``rip_env.jitcache``)."""
 
     @numba.njit(cache=True, nogil=True)
@@ -399,9 +502,53 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
             n_refill += refill
         return n_done, n_refill
 
-    return sim_step, batch_step, batch_step_parallel
+    @numba.njit(cache=True, nogil=True)
+    def batch_reset(
+        ks: NDArray[np.int64],
+        draws: NDArray[np.float64],
+        x_low: float,
+        x_width: float,
+        x_fixed: NDArray[np.float64],
+        c0: NDArray[np.float64],
+        sc0: NDArray[np.float64],
+        delay0: NDArray[np.bool_],
+        cfg0: NDArray[np.float64],
+        times0: NDArray[np.float64],
+        values0: NDArray[np.float64],
+        n_points0: NDArray[np.int64],
+        wave0: NDArray[np.float64],
+        target0: NDArray[np.float64],
+        c: NDArray[np.float64],
+        sc: NDArray[np.float64],
+        x: NDArray[np.float64],
+        ext: NDArray[np.float64],
+        current: NDArray[np.float64],
+        steps: NDArray[np.int64],
+        noise: NDArray[np.float64],
+        noise_index: NDArray[np.int64],
+        out: NDArray[np.float64],
+        held: NDArray[np.float64],
+        delay: NDArray[np.bool_],
+        times: NDArray[np.float64],
+        values: NDArray[np.float64],
+        n_points: NDArray[np.int64],
+        wave: NDArray[np.float64],
+        cfg: NDArray[np.float64],
+        last: NDArray[np.float64],
+        obs: NDArray[np.float32],
+        info: NDArray[np.float64],
+    ) -> None:
+        """``reset_rows``, called from Python (the vector env's autoresets)."""
+        stamp  # noqa: B018  (part of numba's cache key)
+        reset_rows(
+            ks, draws, x_low, x_width, x_fixed, c0, sc0, delay0, cfg0, times0, values0,
+            n_points0, wave0, target0, c, sc, x, ext, current, steps, noise, noise_index, out,
+            held, delay, times, values, n_points, wave, cfg, last, obs, info,
+        )
+
+    return sim_step, batch_step, batch_step_parallel, batch_reset
 
 
-sim_step, batch_step, batch_step_parallel = _entry_points(
+sim_step, batch_step, batch_step_parallel, batch_reset = _entry_points(
     source_stamp(dynamics, extension, params, sensors, task)
 )

@@ -42,10 +42,12 @@ from numpy.typing import NDArray
 from rip_env import MAX_EPISODE_STEPS
 from rip_env.backends.base import Measurement
 from rip_env.backends.sim import NOISE_BLOCK, SimBackend
-from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
+from rip_env.core import N_INFO, batch_reset, batch_step, batch_step_parallel, first_nonfinite
 from rip_env.env import RotaryPendulumExtensibleEnv
+from rip_env.extension import parse_extension
 from rip_env.errors import InvalidActionError, InvalidOptionError
-from rip_env.params import PlantParams, SensorParams
+from rip_env.params import PlantParams, SensorParams, kernel_coefficients
+from rip_env.sensors import sensor_coefficients
 from rip_env.task import N_TASK_COEFFS
 
 _PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
@@ -190,6 +192,82 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._mask.flags.writeable = False
         self.parallel = parallel
         self._kernel = batch_step_parallel if parallel else batch_step
+        self._default_episodes()
+
+    def _default_episodes(self) -> None:
+        """Cache what a reset without options gives each env, for the batched autoreset.
+
+        A single env reset without options takes its constructor's plant, sensors, task and
+        default extension profile and draws, from its generator, the initial state
+        (``uniform(-init_noise, init_noise, 4)``, balance task only) and one noise block. Env
+        k's rows of that default episode are kept here; an autoreset then draws those numbers
+        from env k's generator in the same order and ``rip_env.core.batch_reset`` writes the
+        episode, without the private single env. Envs whose default profile draws from the
+        generator itself (``random_steps``) keep resetting through their single env.
+        """
+        n = self.num_envs
+        first = self._envs[0]
+        self._c0 = np.stack([kernel_coefficients(env.params) for env in self._envs])
+        self._sc0 = np.stack([sensor_coefficients(env.sensor_params) for env in self._envs])
+        self._delay0 = np.array([bool(env.sensor_params.delay_samples) for env in self._envs])
+        self._cfg0 = np.stack([env._task().copy() for env in self._envs])
+        profiles = []
+        fast = np.zeros(n, dtype=np.bool_)
+        for k, env in enumerate(self._envs):
+            # A profile that leaves a probe generator untouched draws nothing at a reset.
+            probe = np.random.default_rng(0)
+            before = probe.bit_generator.state
+            profile = parse_extension(env._default_extension, env.params.stroke, probe)
+            target = profile.target(0.0)
+            fast[k] = probe.bit_generator.state == before and 0.0 <= target <= env.params.stroke
+            profiles.append(profile)
+        width = max(max(p.times.shape[0] for p in profiles), self._times.shape[1])
+        self._times0 = np.zeros((n, width))
+        self._values0 = np.zeros((n, width))
+        self._n_points0 = np.ones(n, dtype=np.int64)
+        self._wave0 = np.zeros((n, 3))
+        self._target0 = np.zeros(n)
+        for k, p in enumerate(profiles):
+            m = p.times.shape[0]
+            self._times0[k, :m] = p.times
+            self._values0[k, :m] = p.values
+            self._n_points0[k] = m
+            self._wave0[k] = (p.amplitude, p.period, p.phase)
+            self._target0[k] = p.target(0.0) if fast[k] else 0.0
+        if width > self._times.shape[1]:
+            self._times = np.zeros((n, width))
+            self._values = np.zeros((n, width))
+        self._fast_reset = fast
+        # uniform(low, high) is low + (high - low)·u for the generator's standard uniforms u.
+        self._draw_state = first.task == "balance"
+        self._x_low = -first.init_noise
+        self._x_width = first.init_noise - (-first.init_noise) if self._draw_state else -1.0
+        self._x_fixed = np.array([0.0, 0.0, np.pi, 0.0])
+        self._draws = np.zeros((n, 4))
+
+    def _autoreset(self, ks: NDArray[np.intp], obs: NDArray[np.float32], info: NDArray[np.float64]) -> None:
+        """Reset envs ``ks`` without options; write their reset observations and info rows."""
+        fast = ks[self._fast_reset[ks]]
+        if fast.shape[0]:
+            draw = self._draw_state
+            for j, k in enumerate(fast.tolist()):
+                rng = cast(np.random.Generator, self._rngs[k])
+                # The single env's reset draws: initial state, then the first noise block.
+                if draw:
+                    rng.random(out=self._draws[j])
+                rng.standard_normal(out=self._noise[k])
+            batch_reset(
+                fast.astype(np.int64), self._draws, self._x_low, self._x_width, self._x_fixed,
+                self._c0, self._sc0, self._delay0, self._cfg0, self._times0, self._values0,
+                self._n_points0, self._wave0, self._target0, self._c, self._sc, self._x,
+                self._ext, self._current, self._steps, self._noise, self._noise_index,
+                self._out, self._held, self._delay, self._times, self._values, self._n_points,
+                self._wave, self._cfg, self._last, obs, info,
+            )
+        if fast.shape[0] < ks.shape[0]:
+            for k in ks[~self._fast_reset[ks]]:
+                obs[k], sub_info = self._reset_one(int(k), None, None)
+                self._info_row(info[k], sub_info)
 
     # ------------------------------------------------------------------ options
     def _per_env(self, key: str, value: Any) -> list[Any]:
@@ -358,9 +436,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         if resets is not None:
             self._active[resets] = False
         if self._n_refill:
-            for k in np.flatnonzero(self._active & (self._noise_index == NOISE_BLOCK)):
+            for k in np.flatnonzero(self._active & (self._noise_index == NOISE_BLOCK)).tolist():
                 rng = cast(np.random.Generator, self._rngs[k])
-                self._noise[k] = rng.standard_normal(NOISE_BLOCK)
+                rng.standard_normal(out=self._noise[k])
                 self._noise_index[k] = 0
         obs = np.empty((n, self._obs_dim), dtype=np.float32)
         rew = np.empty(n)
@@ -374,9 +452,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._max_steps, self._cfg, self._last, obs, rew, term, trunc, info,
         )
         if resets is not None:
-            for k in resets:
-                obs[k], sub_info = self._reset_one(int(k), None, None)
-                self._info_row(info[k], sub_info)
+            self._autoreset(resets, obs, info)
             rew[resets] = 0.0
             term[resets] = False
             trunc[resets] = False

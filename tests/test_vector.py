@@ -148,6 +148,21 @@ def test_sensors_mode_and_hanging_task_over_a_noise_block() -> None:
     assert n_term == n_trunc == 0
 
 
+def test_batched_autoreset_matches_single_envs_hanging_and_delayed() -> None:
+    # Autoresets of the hanging task (a fixed initial state, no draw) with one-sample-delayed
+    # sensors given to the constructor, reset by rip_env.core.batch_reset; the random_steps
+    # profile, which draws at every reset, keeps its single-env reset.
+    from rip_env.params import SensorParams
+
+    kwargs: dict[str, Any] = {"task": "hanging", "sensors": SensorParams(delay_samples=1)}
+    vec = _make_vec(extension=EXTENSIONS, max_episode_steps=30, **kwargs)
+    assert vec._fast_reset.tolist() == [True, True, True, False]
+    singles = [gym.make(ENV_ID, extension=e, max_episode_steps=30, **kwargs) for e in EXTENSIONS]
+    actions = np.random.default_rng(4).uniform(-0.5, 0.5, size=(100, N, 1))
+    n_term, n_trunc = _run_against_singles(vec, singles, 3, None, [None] * N, actions)
+    assert n_trunc >= 3 * N
+
+
 @pytest.mark.parametrize(
     "kwargs",
     [{}, {"control_dt": 2e-3, "physics_dt": 5e-4, "obs_mode": "sensors", "theta2_limit": 0.3}],
