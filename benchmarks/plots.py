@@ -87,7 +87,7 @@ def timeseries_figure(
                              label=None if code in shown else f"phase: {first.phases[code]}")
                 shown.add(code)
         ax_s.set_ylabel("σ2, σ3 [A s², A s²/m]")
-        ax_s.legend(loc="upper left", fontsize=7, ncol=3)
+        ax_s.legend(loc="lower right", fontsize=7, ncol=3)
         ax_s.set_ylim(bottom=0.0)
         ax_s.set_title("dashed: true σ2 (black), σ3 (grey)", fontsize=8, loc="right")
     axes[-1].set_xlabel("time [s]")
