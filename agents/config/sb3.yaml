@@ -53,14 +53,15 @@ RotaryPendulumExtensible-v0:
     # Training reward × 50 (training envs only): the env's reward is ~0.02 per 10 ms step,
     # which SAC's entropy term (initial coefficient 1) would swamp; PPO normalizes advantages.
     reward_scale: 50.0
-    learning_rate: 0.0003
+    learning_rate: 0.00073
     buffer_size: 300000
-    learning_starts: 5000
+    learning_starts: 10000
     batch_size: 256
-    tau: 0.005
-    gamma: 0.99
-    train_freq: 1
-    gradient_steps: 1
+    tau: 0.02
+    gamma: 0.98
+    # 8 gradient steps every 8 env steps: the same update ratio as 1/1, fewer Python round trips.
+    train_freq: 8
+    gradient_steps: 8
     ent_coef: auto
     policy_kwargs:
       net_arch: [64, 64]
