@@ -51,7 +51,7 @@ from numpy.typing import NDArray
 from typing import Any
 
 from rip_env import dynamics, extension, params, sensors, task
-from rip_env.dynamics import advance
+from rip_env.dynamics import advance, advance_rows
 from rip_env.extension import profile_value
 from rip_env.jitcache import source_stamp
 from rip_env.params import K_IMAX, K_S1, K_S4, K_S5, K_S6, K_S20, K_S21, K_S22, K_S30, K_S31
@@ -173,17 +173,18 @@ def step_block(
     ``max_steps <= 0``) and info[k] (``N_INFO`` columns). Returns (envs done, envs whose
     noise block is used up).
     """
+    # The plants advance stage by stage across the block (rip_env.dynamics.advance_rows).
     # Each env's rows are copied element by element into small per-block scratch arrays that
-    # the kernels (advance, measure, task_step, sigma_at) work on, instead of passing them row
+    # the kernels (measure, task_step, sigma_at) work on, instead of passing them row
     # views (x[k], ...): every view is an array structure with a reference count, and at ~10
     # views per env that bookkeeping cost more than the sensor and task arithmetic (the batch
     # step took 347 us at 1024 envs with views, 239 us without). Same kernels, same order.
     u = np.empty(hi - lo)
+    tg = np.empty(hi - lo)
     cf = np.empty(cfg.shape[1])
     ob = np.empty(obs.shape[1], dtype=np.float32)
     cc = np.empty(c.shape[1])
     xx = np.empty(4)
-    ee = np.empty(3)
     ss = np.empty(sc.shape[1])
     oo = np.empty(4)
     sg = np.empty(6)
@@ -202,17 +203,8 @@ def step_block(
                 )
     for k in range(lo, hi):
         if active[k]:
-            for j in range(cc.shape[0]):
-                cc[j] = c[k, j]
-            for j in range(4):
-                xx[j] = x[k, j]
-            for j in range(3):
-                ee[j] = ext[k, j]
-            current[k] = advance(cc, xx, ee, current[k], u[k - lo], info[k, 1], h, n_sub)
-            for j in range(4):
-                x[k, j] = xx[j]
-            for j in range(3):
-                ext[k, j] = ee[j]
+            tg[k - lo] = info[k, 1]
+    advance_rows(c, x, ext, current, u, tg, h, n_sub, lo, hi, active)
     n_done = 0
     n_refill = 0
     for k in range(lo, hi):

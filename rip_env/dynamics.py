@@ -52,6 +52,9 @@ from rip_env.params import (
 )
 
 _jit = numba.njit(cache=True, fastmath=False, nogil=True)
+# The RK4 stages are inlined into their callers at numba's IR level (their code is cached
+# within the callers): as separate calls they cost advance_rows most of its gain.
+_jit_inline = numba.njit(fastmath=False, nogil=True, inline="always")
 
 
 @_jit
@@ -120,6 +123,84 @@ def _current_at(c: NDArray[np.float64], i0: float, i_cmd: float, t: float) -> fl
     return i_cmd + (i0 - i_cmd) * math.exp(-t / tau)
 
 
+@_jit_inline
+def rk4_first(
+    c: NDArray[np.float64],
+    th2: float,
+    w1: float,
+    w2: float,
+    i0: float,
+    i_cmd: float,
+    d: float,
+    v: float,
+    a: float,
+) -> tuple[float, float, float, float]:
+    """Stage 1 of ``rk4_step`` (t = 0): the slope k1 = (θ̇1, θ̈1, θ̇2, θ̈2) at (θ2, θ̇1, θ̇2)."""
+    a1, b1 = accelerations(c, th2, w1, w2, _current_at(c, i0, i_cmd, 0.0), d, v, a)
+    return w1, a1, w2, b1
+
+
+@_jit_inline
+def rk4_mid(
+    c: NDArray[np.float64],
+    th2: float,
+    w1: float,
+    w2: float,
+    i0: float,
+    i_cmd: float,
+    d: float,
+    v: float,
+    a: float,
+    h: float,
+    ka1: float,
+    kw2: float,
+    kb2: float,
+) -> tuple[float, float, float, float]:
+    """Stage 2 or 3 of ``rk4_step`` (t = h/2): the slope at the state moved by h/2 along the
+    previous stage's slope (·, ka1, kw2, kb2)."""
+    hh = 0.5 * h
+    dm = d + v * hh + 0.5 * a * hh * hh
+    vm = v + a * hh
+    i_b = _current_at(c, i0, i_cmd, hh)
+    wm1 = w1 + hh * ka1
+    wm2 = w2 + hh * kb2
+    am, bm = accelerations(c, th2 + hh * kw2, wm1, wm2, i_b, dm, vm, a)
+    return wm1, am, wm2, bm
+
+
+@_jit_inline
+def rk4_last(
+    c: NDArray[np.float64],
+    th1: float,
+    w1: float,
+    th2: float,
+    w2: float,
+    i0: float,
+    i_cmd: float,
+    d: float,
+    v: float,
+    a: float,
+    h: float,
+    k1: tuple[float, float, float, float],
+    k2: tuple[float, float, float, float],
+    k3: tuple[float, float, float, float],
+) -> tuple[float, float, float, float, float]:
+    """Stage 4 of ``rk4_step`` (t = h) and the update from the slopes k1, k2, k3: returns
+    the new (θ1, θ̇1, θ2, θ̇2) and the current [A] at the step's end."""
+    de = d + v * h + 0.5 * a * h * h
+    ve = v + a * h
+    i_e = _current_at(c, i0, i_cmd, h)
+    a4, b4 = accelerations(c, th2 + h * k3[2], w1 + h * k3[1], w2 + h * k3[3], i_e, de, ve, a)
+    k4 = (w1 + h * k3[1], a4, w2 + h * k3[3], b4)
+    return (
+        th1 + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        w1 + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        th2 + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        w2 + h / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        i_e,
+    )
+
+
 @_jit
 def rk4_step(
     c: NDArray[np.float64],
@@ -136,32 +217,30 @@ def rk4_step(
     The current command i_cmd [A] is held (zero-order hold; it must already be saturated) and
     the current follows it through the first-order loop from i0; the extension moves with
     constant acceleration a over the step from (d, v). Returns the current at the step's end.
+    The four stages are ``rk4_first``, ``rk4_mid`` (twice) and ``rk4_last``, which
+    ``advance_rows`` runs stage by stage across many plants.
     """
     th1, w1, th2, w2 = x[0], x[1], x[2], x[3]
-    hh = 0.5 * h
-    # stage 1 (t = 0)
-    i_a = _current_at(c, i0, i_cmd, 0.0)
-    a1, b1 = accelerations(c, th2, w1, w2, i_a, d, v, a)
-    k1 = (w1, a1, w2, b1)
-    # stage 2 and 3 (t = h/2)
-    dm = d + v * hh + 0.5 * a * hh * hh
-    vm = v + a * hh
-    i_b = _current_at(c, i0, i_cmd, hh)
-    a2, b2 = accelerations(c, th2 + hh * k1[2], w1 + hh * k1[1], w2 + hh * k1[3], i_b, dm, vm, a)
-    k2 = (w1 + hh * k1[1], a2, w2 + hh * k1[3], b2)
-    a3, b3 = accelerations(c, th2 + hh * k2[2], w1 + hh * k2[1], w2 + hh * k2[3], i_b, dm, vm, a)
-    k3 = (w1 + hh * k2[1], a3, w2 + hh * k2[3], b3)
-    # stage 4 (t = h)
-    de = d + v * h + 0.5 * a * h * h
-    ve = v + a * h
-    i_e = _current_at(c, i0, i_cmd, h)
-    a4, b4 = accelerations(c, th2 + h * k3[2], w1 + h * k3[1], w2 + h * k3[3], i_e, de, ve, a)
-    k4 = (w1 + h * k3[1], a4, w2 + h * k3[3], b4)
-    x[0] = th1 + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
-    x[1] = w1 + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
-    x[2] = th2 + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2])
-    x[3] = w2 + h / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
+    k1 = rk4_first(c, th2, w1, w2, i0, i_cmd, d, v, a)
+    k2 = rk4_mid(c, th2, w1, w2, i0, i_cmd, d, v, a, h, k1[1], k1[2], k1[3])
+    k3 = rk4_mid(c, th2, w1, w2, i0, i_cmd, d, v, a, h, k2[1], k2[2], k2[3])
+    x[0], x[1], x[2], x[3], i_e = rk4_last(c, th1, w1, th2, w2, i0, i_cmd, d, v, a, h, k1, k2, k3)
     return i_e
+
+
+@_jit_inline
+def extension_update(
+    c: NDArray[np.float64], d: float, v: float, a: float, h: float
+) -> tuple[float, float]:
+    """Extension (d m, ḋ m/s) after a step of h [s] at constant acceleration a [m/s²] from
+    (d, v), stopped at the ends of the stroke."""
+    d_new = d + v * h + 0.5 * a * h * h
+    v_new = v + a * h
+    if d_new < 0.0:
+        d_new, v_new = 0.0, 0.0
+    elif d_new > c[K_STROKE]:
+        d_new, v_new = c[K_STROKE], 0.0
+    return d_new, v_new
 
 
 @_jit
@@ -223,14 +302,75 @@ def advance(
         d, v = ext[0], ext[1]
         acc = drive_acceleration(c, d, v, d_target, h)
         current = rk4_step(c, x, current, u, d, v, acc, h)
-        d_new = d + v * h + 0.5 * acc * h * h
-        v_new = v + acc * h
-        if d_new < 0.0:
-            d_new, v_new = 0.0, 0.0
-        elif d_new > c[K_STROKE]:
-            d_new, v_new = c[K_STROKE], 0.0
+        d_new, v_new = extension_update(c, d, v, acc, h)
         ext[0], ext[1], ext[2] = d_new, v_new, acc
     return current
+
+
+@_jit
+def advance_rows(
+    c: NDArray[np.float64],
+    x: NDArray[np.float64],
+    ext: NDArray[np.float64],
+    current: NDArray[np.float64],
+    i_cmd: NDArray[np.float64],
+    d_target: NDArray[np.float64],
+    h: float,
+    n_sub: int,
+    lo: int,
+    hi: int,
+    active: NDArray[np.bool_],
+) -> None:
+    """``advance`` for the plants lo <= k < hi with active[k], stage by stage across them.
+
+    c (N, N_COEFFS), x (N, 4), ext (N, 3), current (N,) are updated in place; i_cmd and
+    d_target are indexed by k - lo (length hi - lo). Each plant gets exactly the operations
+    of ``advance`` (the drive, ``rk4_step``'s four stages and its update, the stroke clamp), in
+    the same order, hence bit-identical results (the same stage kernels ``rk4_first``,
+    ``rk4_mid``, ``rk4_last`` and ``extension_update``). The order across plants differs: each
+    RK4 stage runs for all plants of the range before the next stage. One plant's step is a long
+    chain of dependent operations (sin, cos and two divisions per stage), which leaves the
+    CPU waiting; the stages of different plants are independent, so the CPU overlaps them.
+    """
+    m = hi - lo
+    # Per plant: u, d, v, a, i0, then the slopes k1, k2, k3 (4 each).
+    s = np.empty((m, 17))
+    for k in range(lo, hi):
+        if active[k]:
+            imax = c[k, K_IMAX]
+            s[k - lo, 0] = min(max(i_cmd[k - lo], -imax), imax)
+    for _ in range(n_sub):
+        for k in range(lo, hi):
+            if active[k]:
+                j = k - lo
+                ck = c[k]
+                d, v, i0 = ext[k, 0], ext[k, 1], current[k]
+                acc = drive_acceleration(ck, d, v, d_target[j], h)
+                s[j, 1], s[j, 2], s[j, 3], s[j, 4] = d, v, acc, i0
+                s[j, 5], s[j, 6], s[j, 7], s[j, 8] = rk4_first(
+                    ck, x[k, 2], x[k, 1], x[k, 3], i0, s[j, 0], d, v, acc
+                )
+        for p in (5, 9):
+            for k in range(lo, hi):
+                if active[k]:
+                    j = k - lo
+                    s[j, p + 4], s[j, p + 5], s[j, p + 6], s[j, p + 7] = rk4_mid(
+                        c[k], x[k, 2], x[k, 1], x[k, 3], s[j, 4], s[j, 0], s[j, 1], s[j, 2],
+                        s[j, 3], h, s[j, p + 1], s[j, p + 2], s[j, p + 3],
+                    )
+        for k in range(lo, hi):
+            if active[k]:
+                j = k - lo
+                ck = c[k]
+                d, v, acc = s[j, 1], s[j, 2], s[j, 3]
+                x[k, 0], x[k, 1], x[k, 2], x[k, 3], current[k] = rk4_last(
+                    ck, x[k, 0], x[k, 1], x[k, 2], x[k, 3], s[j, 4], s[j, 0], d, v, acc, h,
+                    (s[j, 5], s[j, 6], s[j, 7], s[j, 8]),
+                    (s[j, 9], s[j, 10], s[j, 11], s[j, 12]),
+                    (s[j, 13], s[j, 14], s[j, 15], s[j, 16]),
+                )
+                d_new, v_new = extension_update(ck, d, v, acc, h)
+                ext[k, 0], ext[k, 1], ext[k, 2] = d_new, v_new, acc
 
 
 @_jit

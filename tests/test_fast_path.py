@@ -173,7 +173,7 @@ def test_cached_entry_points_are_keyed_by_the_sources_they_compile_in(tmp_path: 
     from rip_env.jitcache import source_stamp
 
     stamp = source_stamp(dynamics, extension, params, sensors, task)
-    for kernel in (core.sim_step, core.batch_step, core.batch_step_parallel):
+    for kernel in (core.sim_step, core.batch_step, core.batch_step_parallel, core.batch_reset):
         assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [stamp]
     for kernel in (task.evaluate, task.write_observation):
         assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [source_stamp(sensors)]
@@ -188,3 +188,33 @@ def test_cached_entry_points_are_keyed_by_the_sources_they_compile_in(tmp_path: 
     before = source_stamp(m) if hasattr(m, "__file__") else None
     mod.write_text("x = 2\n")
     assert before is not None and source_stamp(m) != before
+
+
+def test_advance_rows_equals_advance_per_plant() -> None:
+    # The vector env's stage-by-stage plant update against the single env's advance, plant by
+    # plant: random states, commands beyond saturation, targets past both ends of the stroke
+    # (the drive clamps), two substeps, and inactive plants that must stay untouched.
+    from rip_env.dynamics import advance_rows
+
+    rng = np.random.default_rng(5)
+    n, lo, hi = 9, 2, 8
+    params = PlantParams(current_time_constant=2e-3)
+    c = np.tile(kernel_coefficients(params), (n, 1))
+    x = rng.uniform(-1.0, 1.0, size=(n, 4))
+    ext = np.column_stack([rng.uniform(0.0, params.stroke, n), rng.uniform(-0.5, 0.5, n), np.zeros(n)])
+    current = rng.uniform(-2.0, 2.0, n)
+    active = rng.uniform(size=n) < 0.7
+    x_ref, ext_ref, cur_ref = x.copy(), ext.copy(), current.copy()
+    for _ in range(40):
+        u = rng.uniform(-15.0, 15.0, hi - lo)
+        target = rng.uniform(-0.2, params.stroke + 0.2, hi - lo)
+        advance_rows(c, x, ext, current, u, target, 5e-4, 2, lo, hi, active)
+        for k in range(lo, hi):
+            if active[k]:
+                cur_ref[k] = advance(
+                    c[k], x_ref[k], ext_ref[k], cur_ref[k], u[k - lo], target[k - lo], 5e-4, 2
+                )
+    np.testing.assert_array_equal(x, x_ref)
+    np.testing.assert_array_equal(ext, ext_ref)
+    np.testing.assert_array_equal(current, cur_ref)
+    assert not np.array_equal(x[lo:hi][active[lo:hi]], x[lo:hi][active[lo:hi]] * 0)
