@@ -4,14 +4,16 @@ Nothing here is new physics or new task logic. ``sim_step`` chains the plant ker
 (``rip_env.dynamics.advance``) and ``sense`` (the sensor kernel ``rip_env.sensors.measure``
 plus the one-sample delay), which the simulated backend runs each control period;
 ``batch_step`` runs, for every env of a vector env, the extension profile
-(``rip_env.extension.profile_value``), ``advance``, ``sense`` and the task kernel
-(``rip_env.task.evaluate``): the same calls, in the same order per env, that the single env
-makes through its backend. Fusing them into one compiled call per step is what makes the
-simulator fast: the Python overhead of a call is paid once per step, not once per kernel.
+(``rip_env.extension.profile_value``), the plant (``rip_env.dynamics.advance_rows``, the
+stages of ``advance`` run across a block of envs), the sensor kernel with the delay of
+``sense``, and the task kernel (``rip_env.task.task_step``): the same operations, in the same
+order per env, that the single env makes through its backend, hence bit-identical results.
+``batch_reset`` writes the default episodes of the envs that autoreset (``reset_rows``).
+Fusing them into one compiled call per step is what makes the simulator fast: the Python
+overhead of a call is paid once per step, not once per kernel.
 
 The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``batch_reset``,
-``first_nonfinite``)
-are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
+``first_nonfinite``) are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
 modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them.
 ``batch_step_parallel`` is the same loop as ``batch_step`` compiled with ``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so
 the results do not depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
@@ -164,8 +166,8 @@ def step_block(
     Per env, the sequence of ``RotaryPendulumExtensibleEnv.step`` with the simulated backend:
     saturate the command, evaluate the extension target at the previous sample time, advance
     the plant, ``sense``, then ``rip_env.task.evaluate`` against the last reported
-    measurement. It runs as three passes over the block (targets, plants, sensors and task)
-    rather than env by env: each pass's envs are independent, so the CPU overlaps them instead
+    measurement. It runs as passes over the block (targets, plants stage by stage, sensors and
+    task) rather than env by env: each pass's envs are independent, so the CPU overlaps them instead
     of waiting on one env's long chain of dependent operations at a time; the order of the
     operations of each env, hence every result, is the same.
 

@@ -6,12 +6,19 @@ single env (``gym.make("RotaryPendulumExtensible-v0")``, same arguments) reset w
 and driven by the same actions, including its autoresets: same observations, rewards,
 terminations, truncations and info values (``sigma`` to rounding, see below).
 
-How: every reset goes through a private single env per slot (``RotaryPendulumExtensibleEnv``),
-so options, randomization, seeding and the generator's draws are the single env's own code;
-the slot's simulator state is then copied into batch arrays (layout in ``rip_env.core``) and
-every step is one call of ``rip_env.core.batch_step``, which runs, per env, the extension
-profile, the plant and sensor kernels and the task kernel that the single env runs through
-its backend. Physics and task logic exist once.
+How: a reset called by the user goes through a private single env per slot
+(``RotaryPendulumExtensibleEnv``), so options, randomization, seeding and the generator's
+draws are the single env's own code; the slot's simulator state is then copied into batch
+arrays (layout in ``rip_env.core``). An autoreset (no options) is batched instead: each
+resetting env's own generator draws what the single env's reset would draw, in the same order
+(the initial state's four uniforms, then a block of noise), and one call of
+``rip_env.core.batch_reset`` writes the default episodes (plant, sensor, task and profile
+rows cached at construction), the first measurements, observations and info rows. Only envs
+whose default profile draws from the generator (``random_steps``) keep resetting through
+their single env. Every step is one call of ``rip_env.core.batch_step``, which runs, per env,
+the extension profile, the plant (``rip_env.dynamics.advance_rows``: ``advance`` stage by
+stage across a block of envs, bit-identical per env), the sensor kernel and the task kernel
+that the single env runs through its backend. Physics and task logic exist once.
 
 Autoreset follows Gymnasium's ``AutoresetMode.NEXT_STEP`` (as ``CartPoleVectorEnv``): the step
 after an env terminates or truncates resets it, ignores its action and returns its reset
