@@ -31,7 +31,7 @@ side in separate processes, and on a busy machine threads that wait for each oth
 step much slower rather than faster. Without JIT (``NUMBA_DISABLE_JIT=1``) the results are the
 same, much slower.
 
-Memory: each env's batch state is about 2.5 KiB (mostly its block of
+Memory: each env's batch state is about 2.8 KiB (mostly its block of
 ``rip_env.backends.sim.NOISE_BLOCK`` noise draws), plus its private single env.
 """
 
@@ -252,7 +252,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._x_fixed = np.array([0.0, 0.0, np.pi, 0.0])
         self._draws = np.zeros((n, 4))
 
-    def _autoreset(self, ks: NDArray[np.intp], obs: NDArray[np.float32], info: NDArray[np.float64]) -> None:
+    def _autoreset(
+        self, ks: NDArray[np.intp], obs: NDArray[np.float32], info: NDArray[np.float64]
+    ) -> None:
         """Reset envs ``ks`` without options; write their reset observations and info rows."""
         fast = ks[self._fast_reset[ks]]
         if fast.shape[0]:

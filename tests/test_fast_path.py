@@ -201,7 +201,9 @@ def test_advance_rows_equals_advance_per_plant() -> None:
     params = PlantParams(current_time_constant=2e-3)
     c = np.tile(kernel_coefficients(params), (n, 1))
     x = rng.uniform(-1.0, 1.0, size=(n, 4))
-    ext = np.column_stack([rng.uniform(0.0, params.stroke, n), rng.uniform(-0.5, 0.5, n), np.zeros(n)])
+    ext = np.column_stack(
+        [rng.uniform(0.0, params.stroke, n), rng.uniform(-0.5, 0.5, n), np.zeros(n)]
+    )
     current = rng.uniform(-2.0, 2.0, n)
     active = rng.uniform(size=n) < 0.7
     x_ref, ext_ref, cur_ref = x.copy(), ext.copy(), current.copy()
