@@ -5,6 +5,10 @@ logs under ``--logdir``)::
 
     python -m agents.train --algo ppo --timesteps 1000000 --seed 0 --out agents/models
 
+Ship a checkpoint of an earlier run instead of its automatic choice::
+
+    python -m agents.train --algo sac --export runs/sac-seed0/checkpoints/sac_200000_steps.zip
+
 Evaluate a shipped model with the fast numpy agent (success = upright for the whole episode)::
 
     python -m agents.train --evaluate agents/models/ppo --episodes 100 --scenario nominal
@@ -186,8 +190,6 @@ def train(
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.utils import set_random_seed
 
-    from agents.numpy_policy import NumpyPolicy
-
     if algo not in ALGOS:
         raise InvalidOptionError(f"algo: expected one of {ALGOS}, found {algo!r}")
     if not (isinstance(timesteps, int) and timesteps > 0):
@@ -247,10 +249,45 @@ def train(
             # EvalCallback keeps the first evaluation that reached the best mean.
             step = int(eval_cb.evaluations_timesteps[int(np.argmax(means))])
             model, chosen, chosen_score, chosen_step = best, "best-eval", best_score, step
+    meta_path = ship(
+        model, algo, cfg, out, config=config, eval_episodes=eval_episodes,
+        record={
+            "command": command or "python -m agents.train " + shlex.join(sys.argv[1:]),
+            "seed": seed,
+            "timesteps": timesteps,
+            "wall_time_s": round(wall, 1),
+            "shipped": chosen,
+            "shipped_timestep": chosen_step,
+            "shipped_return_10ep": round(float(chosen_score), 3),
+        },
+    )
+    venv.close()
+    eval_env.close()
+    return meta_path
+
+
+def ship(
+    model: Any,
+    algo: str,
+    cfg: Mapping[str, Any],
+    out: str | Path,
+    *,
+    config: str | Path,
+    eval_episodes: int,
+    record: Mapping[str, Any],
+) -> Path:
+    """Write ``out/algo.zip``, the numpy export ``out/algo.npz`` and the metadata ``out/algo.json``.
+
+    ``record`` (command, seed, timesteps, wall time, ...) goes into the metadata after the
+    model's own settings; ``eval_episodes`` nominal episodes of the exported agent are scored.
+    """
+    from agents.numpy_policy import NumpyPolicy
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     model.save(out / f"{algo}.zip")
     policy = NumpyPolicy.from_sb3(model, cfg["obs_scale"])
     policy.save(out / f"{algo}.npz")
-
     e = cfg["env"]
     meta: dict[str, Any] = {
         "algo": algo,
@@ -262,13 +299,7 @@ def train(
         "activation": policy.activation,
         "output": policy.output,
         "net_arch": [int(w.shape[0]) for w in policy.weights[:-1]],
-        "command": command or "python -m agents.train " + shlex.join(sys.argv[1:]),
-        "seed": seed,
-        "timesteps": timesteps,
-        "wall_time_s": round(wall, 1),
-        "shipped": chosen,
-        "shipped_timestep": chosen_step,
-        "shipped_return_10ep": round(float(chosen_score), 3),
+        **record,
         "versions": versions(),
         "config": {"env": e, "randomization": cfg.get("randomization"), algo: cfg[algo]},
         "machine": f"{platform.machine()}, {os.cpu_count()} CPU",
@@ -280,9 +311,40 @@ def train(
             "nominal": evaluate(out / algo, episodes=eval_episodes, scenario="nominal", config=config)
         }
         _write_json(meta_path, meta)
-    venv.close()
-    eval_env.close()
     return meta_path
+
+
+def export_checkpoint(
+    algo: str,
+    checkpoint: str | Path,
+    *,
+    config: str | Path = DEFAULT_CONFIG,
+    out: str | Path = MODELS_DIR,
+    eval_episodes: int = 100,
+    record: Mapping[str, Any] | None = None,
+) -> Path:
+    """Ship a checkpoint that ``train`` wrote (``LOGDIR/ALGO-seedS/checkpoints/ALGO_N_steps.zip``).
+
+    The metadata records the checkpoint's step count and ``record`` (how it was trained).
+    """
+    from stable_baselines3 import PPO, SAC
+
+    if algo not in ALGOS:
+        raise InvalidOptionError(f"algo: expected one of {ALGOS}, found {algo!r}")
+    path = Path(checkpoint)
+    if not path.exists():
+        raise InvalidOptionError(f"checkpoint: expected an SB3 .zip, found no file at {path}")
+    model = (PPO if algo == "ppo" else SAC).load(path, device="cpu")
+    cfg = load_config(config)
+    info = {
+        "command": "python -m agents.train " + shlex.join(sys.argv[1:]),
+        "checkpoint": path.name,
+        "timesteps": int(model.num_timesteps),
+        "shipped": f"checkpoint at {int(model.num_timesteps)} steps",
+        "shipped_timestep": int(model.num_timesteps),
+    }
+    info.update(record or {})
+    return ship(model, algo, cfg, out, config=config, eval_episodes=eval_episodes, record=info)
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
@@ -370,6 +432,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-episodes", type=int, default=100, help="nominal episodes scored into the metadata")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--evaluate", metavar="MODEL", help="evaluate MODEL (path without suffix) instead of training")
+    p.add_argument(
+        "--export", metavar="CHECKPOINT",
+        help="ship a checkpoint .zip of --algo written by an earlier run into --out, instead of training",
+    )
     p.add_argument("--episodes", type=int, default=100, help="episodes for --evaluate (default 100)")
     p.add_argument("--scenario", default="nominal", help=f"comma-separated names from {list(SCENARIOS)}, or 'all'")
     p.add_argument("--control-dt", type=float, default=None, help="env control period for --evaluate [s]")
@@ -407,6 +473,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.algo is None:
         _parser().error("expected --algo ppo|sac (or --evaluate MODEL)")
+    if args.export:
+        path = export_checkpoint(
+            args.algo, args.export, config=args.config, out=args.out, eval_episodes=args.eval_episodes
+        )
+        print(path.read_text(encoding="utf-8"))
+        return 0
     path = train(
         args.algo, args.timesteps, args.seed, config=args.config, out=args.out, logdir=args.logdir,
         tensorboard=args.tensorboard, progress=not args.no_progress, eval_episodes=args.eval_episodes,

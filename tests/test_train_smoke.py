@@ -14,7 +14,7 @@ from stable_baselines3 import PPO, SAC  # noqa: E402
 
 import rip_env  # noqa: E402
 from agents.numpy_policy import NumpyPolicy  # noqa: E402
-from agents.train import evaluate, load_config, main, train  # noqa: E402
+from agents.train import evaluate, export_checkpoint, load_config, main, train  # noqa: E402
 from agents.wrappers import DomainRandomization, RandomizationConfig  # noqa: E402
 from rip_env.errors import InvalidOptionError  # noqa: E402
 
@@ -60,6 +60,15 @@ def test_training_smoke_run_writes_a_loadable_model(tiny_config: Path, tmp_path:
     recorded = json.loads(meta_path.read_text())["evaluation"]
     assert {"nominal", "step-0-0.5"} <= set(recorded)
     assert recorded["step-0-0.5"]["extension"]["profile"] == "step"
+    # A checkpoint of the run ships the same way, with its own step count.
+    ckpt = tmp_path / "runs" / f"{algo}-seed0" / "checkpoints" / f"{algo}_200_steps.zip"
+    exported = export_checkpoint(algo, ckpt, config=tiny_config, out=tmp_path / "exp", eval_episodes=1,
+                                 record={"trained_by": "smoke"})
+    emeta = json.loads(exported.read_text())
+    assert emeta["timesteps"] == 200 and emeta["trained_by"] == "smoke"
+    ck_model = (PPO if algo == "ppo" else SAC).load(ckpt, device="cpu")
+    expected, _ = ck_model.predict(raw * scale, deterministic=True)
+    np.testing.assert_allclose(NumpyPolicy.load(tmp_path / "exp" / f"{algo}.npz")(raw), expected, rtol=0, atol=2e-5)
 
 
 def test_same_seed_gives_the_same_weights(tiny_config: Path, tmp_path: Path) -> None:
