@@ -23,6 +23,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.base import InvalidObservationError
 from rip_env.errors import InvalidOptionError
 
 ACTIVATIONS = ("tanh", "relu")
@@ -153,7 +154,7 @@ class NumpyPolicy:
             _forward(self._flat, self._sizes, self._modes, self._bounds, self._x1, self._y1, self._h0, self._h1)
             return self._y1[0].copy()
         if x.ndim != 2 or x.shape[1] != self.obs_dim:
-            raise InvalidOptionError(
+            raise InvalidObservationError(
                 f"observation: expected shape ({self.obs_dim},) or (n, {self.obs_dim}), found {x.shape}"
             )
         xb = np.ascontiguousarray(x, dtype=np.float64)

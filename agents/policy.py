@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.base import check_obs_mode
+from agents.base import InvalidObservationError, check_obs_mode
 from agents.numpy_policy import NumpyPolicy
 from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams
@@ -104,11 +104,18 @@ class PolicyAgent:
         if obs.shape == (self.obs_dim,):
             if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
                 self._c1 = 0
-            return self._predict_one(obs), None
+            action = self._predict_one(obs)
+            # A NaN or inf observation reaches the action; one scalar test catches it.
+            if not math.isfinite(float(action[0])):
+                raise InvalidObservationError(f"observation: expected finite values, found {obs!r}")
+            return action, None
         if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise InvalidOptionError(
-                f"observation: expected shape ({self.obs_dim},) or (n, {self.obs_dim}), found {obs.shape}"
+            raise InvalidObservationError(
+                f"observation: expected shape ({self.obs_dim},) or (n, {self.obs_dim}) for "
+                f"obs_mode={self.obs_mode!r}, found shape {obs.shape}"
             )
+        if not np.all(np.isfinite(obs)):
+            raise InvalidObservationError(f"observation: expected finite values, found {obs!r}")
         return self._predict_batch(obs, episode_start), None
 
     def _predict_one(self, obs: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
@@ -144,7 +151,7 @@ class PolicyAgent:
         if episode_start is not None:
             start = np.asarray(episode_start, dtype=bool).reshape(-1)
             if start.shape != (n,):
-                raise InvalidOptionError(f"episode_start: expected shape ({n},), found {start.shape}")
+                raise InvalidObservationError(f"episode_start: expected {n} flags, found shape {start.shape}")
             self._count[start] = 0
         i1, i2, ii, idd = self._idx
         th1 = obs[:, i1].astype(np.float64)

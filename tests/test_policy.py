@@ -17,6 +17,7 @@ from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
 from stable_baselines3.common.evaluation import evaluate_policy  # noqa: E402
 
 import rip_env  # noqa: E402,F401
+from agents.base import InvalidObservationError  # noqa: E402
 from agents.numpy_policy import NumpyPolicy  # noqa: E402
 from agents.policy import MODELS_DIR, PolicyAgent, decimation, load_agent, make_ppo, make_sac  # noqa: E402
 from agents.registry import make_agent  # noqa: E402
@@ -110,7 +111,7 @@ def test_numpy_policy_rejects_bad_shapes() -> None:
     with pytest.raises(InvalidOptionError, match=r"expected W of shape"):
         NumpyPolicy([np.ones((4, 6)), np.ones((1, 5))], [np.zeros(4), np.zeros(1)], "tanh", "clip", [-1.0], [1.0])
     p = NumpyPolicy(w, b, "tanh", "clip", [-1.0], [1.0])
-    with pytest.raises(InvalidOptionError, match=r"expected shape \(6,\) or \(n, 6\), found \(5,\)"):
+    with pytest.raises(InvalidObservationError, match=r"expected shape \(6,\) or \(n, 6\), found \(5,\)"):
         p(np.zeros(5))
 
 
@@ -260,3 +261,16 @@ def test_make_sac_and_make_ppo_share_the_loader(tmp_path) -> None:
         pytest.skip("no shipped model")
     with pytest.raises(InvalidOptionError, match="expected metadata at"):
         make_sac(obs_mode="state", control_dt=0.01, params=PlantParams(), model=tmp_path / "missing")
+
+
+def test_agent_rejects_bad_observations() -> None:
+    agent = PolicyAgent(_probe(0), obs_mode="sensors", control_dt=1e-3, policy_dt=1e-2)
+    with pytest.raises(InvalidObservationError, match=r"expected shape \(4,\) or \(n, 4\) for obs_mode='sensors', found shape \(6,\)"):
+        agent.predict(np.zeros(6, dtype=np.float32))
+    with pytest.raises(InvalidObservationError, match="expected finite values"):
+        agent.predict(np.array([np.nan, 0.0, 0.0, 0.0], dtype=np.float32))
+    agent.reset()
+    with pytest.raises(InvalidObservationError, match="expected finite values"):
+        agent.predict(np.array([[np.inf, 0.0, 0.0, 0.0]], dtype=np.float32))
+    with pytest.raises(InvalidObservationError, match="expected 2 flags"):
+        agent.predict(np.zeros((2, 4), dtype=np.float32), episode_start=np.ones(3, dtype=bool))
