@@ -18,37 +18,22 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from typing import Any
 
 import numpy as np
 
-BUDGET_US = 1000.0
-"""The 1 kHz control budget [µs]."""
+if __package__ in (None, ""):
+    # Run as a script: make the checkout importable (``benchmarks`` is not installed).
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-
-def _times_us(fn: Any, n: int, repeats: int) -> np.ndarray:
-    """Per-call wall times [µs] of ``fn()``: ``repeats`` passes of ``n`` calls after a warm-up."""
-    for _ in range(min(n, 200)):
-        fn()
-    out = np.empty(repeats * n)
-    clock = time.perf_counter_ns
-    for k in range(repeats * n):
-        t0 = clock()
-        fn()
-        out[k] = clock() - t0
-    return out / 1e3
+from benchmarks.timing import BUDGET_US, call_times_us, latency_fields
 
 
 def _row(name: str, t_us: np.ndarray, baseline: np.ndarray | None, baseline_name: str = "", **extra: Any) -> dict[str, Any]:
     med = float(np.median(t_us))
-    row: dict[str, Any] = {
-        "name": name,
-        "median_us": round(med, 3),
-        "p99_us": round(float(np.percentile(t_us, 99)), 3),
-        "calls": int(t_us.size),
-        "budget_fraction": round(med / BUDGET_US, 5),
-    }
+    row: dict[str, Any] = {"name": name, **latency_fields(t_us, 3)}
     if baseline is not None:
         row["baseline"] = baseline_name
         row["baseline_median_us"] = round(float(np.median(baseline)), 3)
@@ -67,19 +52,19 @@ def _framing_rows(n: int, repeats: int) -> list[dict[str, Any]]:
                                            9876, 1, 0, 150, 0, 0, 0))
     dec = F.StreamDecoder()
 
-    def c_path() -> None:
+    def c_path(_: Any) -> None:
         dec.feed(F.encode_frame(payload))
 
-    t_c = _times_us(c_path, n, repeats)
+    t_c = call_times_us(c_path, [None] * n, repeats)
     saved = F.cobs
     try:
         F.cobs = _cobs_py  # type: ignore[assignment]
         dec_py = F.StreamDecoder()
 
-        def py_path() -> None:
+        def py_path(_: Any) -> None:
             dec_py.feed(F.encode_frame(payload))
 
-        t_py = _times_us(py_path, n, repeats)
+        t_py = call_times_us(py_path, [None] * n, repeats)
     finally:
         F.cobs = saved
     return [_row("framing: encode+decode one telemetry frame (cobs C extension)", t_c, t_py,
@@ -95,10 +80,10 @@ def _device_rows(n: int, repeats: int) -> list[dict[str, Any]]:
     dev = Device(DeviceConfig(seed=0))
     cmd = P.pack_command(P.Command(1, 0, 0.0, 0.0, P.Mode.DISABLE))
     dev.handle(cmd, 0.0)
-    t_dev = _times_us(dev.tick, n, repeats)
+    t_dev = call_times_us(lambda _: dev.tick(), [None] * n, repeats)
     sim = SimBackend(PlantParams(), SensorParams(), 1e-3, 1e-3)
     sim.reset(np.random.default_rng(0), np.array([0.0, 0.0, np.pi, 0.0]), 0.0)
-    t_sim = _times_us(lambda: sim.step(0.0, 0.0), n, repeats)
+    t_sim = call_times_us(lambda _: sim.step(0.0, 0.0), [None] * n, repeats)
     return [_row("emulator: Device.tick (one firmware sample)", t_dev, t_sim, "SimBackend.step")]
 
 

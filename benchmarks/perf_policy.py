@@ -18,40 +18,21 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
+import sys
 from typing import Any
 
 import numpy as np
 
-BUDGET_US = 1000.0
-"""The 1 kHz control budget [µs]."""
+if __package__ in (None, ""):
+    # Run as a script: make the checkout importable (``benchmarks`` is not installed).
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-
-def _times_us(fn: Any, inputs: list[Any], repeats: int) -> np.ndarray:
-    """Per-call wall times [µs] of ``fn(x)`` over ``inputs``, ``repeats`` passes after a warm-up."""
-    for x in inputs[: min(len(inputs), 200)]:
-        fn(x)
-    out = np.empty(repeats * len(inputs))
-    clock = time.perf_counter_ns
-    k = 0
-    for _ in range(repeats):
-        for x in inputs:
-            t0 = clock()
-            fn(x)
-            out[k] = clock() - t0
-            k += 1
-    return out / 1e3
+from benchmarks.timing import call_times_us, latency_fields
 
 
 def _row(name: str, t_us: np.ndarray, baseline_median: float | None, **extra: Any) -> dict[str, Any]:
     med = float(np.median(t_us))
-    row: dict[str, Any] = {
-        "name": name,
-        "median_us": round(med, 2),
-        "p99_us": round(float(np.percentile(t_us, 99)), 2),
-        "calls": int(t_us.size),
-        "budget_fraction": round(med / BUDGET_US, 4),
-    }
+    row: dict[str, Any] = {"name": name, **latency_fields(t_us, 2)}
     if baseline_median is not None:
         row["speedup_vs_sb3"] = round(baseline_median / med, 1)
     row.update(extra)
@@ -107,18 +88,18 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             return model.predict(x, deterministic=True)
 
         sb3_inputs = scaled[: max(200, n // 10)]
-        t_sb3 = _times_us(sb3, sb3_inputs, max(1, repeats // 2))
+        t_sb3 = call_times_us(sb3, sb3_inputs, max(1, repeats // 2))
         base = float(np.median(t_sb3))
 
         agent = load_agent(MODELS_DIR / algo, obs_mode="state", control_dt=0.01)
         ref = np.array([sb3(x)[0][0] for x in scaled])
         got = np.array([agent.predict(o)[0][0] for o in obs])
         diff = float(np.max(np.abs(got - ref)))
-        t_fast = _times_us(agent.predict, obs, repeats)
+        t_fast = call_times_us(agent.predict, obs, repeats)
 
         agent_1ms = load_agent(MODELS_DIR / algo, obs_mode="sensors", control_dt=0.001)
         sensors = [np.array([o[0], o[2], o[5], o[4]], dtype=np.float32) for o in obs]
-        t_1ms = _times_us(agent_1ms.predict, sensors, repeats)
+        t_1ms = call_times_us(agent_1ms.predict, sensors, repeats)
 
         rows.append(_row(f"{algo} PolicyAgent.predict @10ms state", t_fast, base, max_abs_diff_A=diff))
         # Calls 0, 10, 20, ... of every pass evaluate the network (passes and the warm-up are
