@@ -1,22 +1,28 @@
 """Fused simulation kernels: one control period of the plant, for one env and for N envs.
 
 Nothing here is new physics or new task logic. ``sim_step`` chains the plant kernel
-(``rip_env.dynamics.advance``) and ``sense`` (the sensor kernel ``rip_env.sensors.measure``
+(``rip_env.dynamics.advance``) and ``sense`` (the sensor kernel ``rip_env.sensors.sample``
 plus the one-sample delay), which the simulated backend runs each control period;
 ``batch_step`` runs, for every env of a vector env, the extension profile
-(``rip_env.extension.profile_value``), the plant (``rip_env.dynamics.advance_rows``, the
-stages of ``advance`` run across a block of envs), the sensor kernel with the delay of
-``sense``, and the task kernel (``rip_env.task.task_step``): the same operations, in the same
-order per env, that the single env makes through its backend, hence bit-identical results.
-``batch_reset`` writes the default episodes of the envs that autoreset (``reset_rows``).
-Fusing them into one compiled call per step is what makes the simulator fast: the Python
-overhead of a call is paid once per step, not once per kernel.
+(``rip_env.extension.profile_value``), the plant (``rip_env.dynamics.advance_columns``: each
+plant through ``rip_env.dynamics.substep``, as ``advance`` does), the sensor kernel with the
+delay of ``sense``, and the task kernels (``rip_env.task.rates``, ``reward``, ``terminated``):
+the same operations, in the same order per env, that the single env makes through its
+backend, hence bit-identical results. ``batch_reset`` writes the default episodes of the envs
+that autoreset (``reset_columns``). Fusing them into one compiled call per step is what makes
+the simulator fast: the Python overhead of a call is paid once per step, not once per kernel.
+
+The batch arrays hold one env per column (structure of arrays), and the loops over envs are
+free of C library calls (``rip_env.trig``) and exception branches (error_model "numpy"), so
+LLVM compiles them to SIMD code (``rip_env.simd``): several envs per instruction, each lane
+computing exactly what the scalar code computes for one env.
 
 The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``batch_reset``,
-``first_nonfinite``) are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
-modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them.
-``batch_step_parallel`` is the same loop as ``batch_step`` compiled with ``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so
-the results do not depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
+``first_nonfinite``) are numba ``njit(cache=True)`` kernels whose cache entries are keyed by
+the sources of the modules they compile in (``rip_env.jitcache``); the small kernels are
+inlined into them. ``batch_step_parallel`` is the same loop as ``batch_step`` compiled with
+``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so the
+results do not depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
 ``NUMBA_DISABLE_JIT=1`` everything runs as Python with the same results, only slower;
 ``kernel.py_func`` is the uncompiled reference path that tests compare against.
 
@@ -25,22 +31,25 @@ Batch array layout (N envs; all float64 unless noted):
 ==================  ==========  ================================================================
 array               shape       content
 ==================  ==========  ================================================================
-``c``               (N, 16)     plant coefficients (``rip_env.params.kernel_coefficients``)
-``sc``              (N, 6)      sensor coefficients (``rip_env.sensors.sensor_coefficients``)
-``x``               (N, 4)      true state [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s]
-``ext``             (N, 3)      true extension [d m, ḋ m/s, d̈ m/s²]
+``c``               (16, N)     plant coefficients (``rip_env.params.kernel_coefficients``)
+``decay``           (2, N)      ``rip_env.dynamics.current_decay(τ_i, h)`` of each plant
+``sc``              (6, N)      sensor coefficients (``rip_env.sensors.sensor_coefficients``)
+``x``               (4, N)      true state [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s]
+``ext``             (3, N)      true extension [d m, ḋ m/s, d̈ m/s²]
 ``current``         (N,)        true motor current [A]
 ``steps``           (N,) int64  control periods since reset
 ``noise``           (N, B)      standard-normal draws of each env's generator, used in order
 ``noise_index``     (N,) int64  next unused column of ``noise``
-``out``, ``held``   (N, 4)      newest and previous sensor sample [θ1, θ2, i, d]
+``out``, ``held``   (4, N)      newest and previous sensor sample [θ1, θ2, i, d]
 ``delay``           (N,) bool   report ``held`` (one sample late) instead of ``out``
 ``times``,          (N, L)      extension profile breakpoints [s] and values [m], first
 ``values``                      ``n_points[k]`` columns used
 ``n_points``        (N,) int64  breakpoints of each profile
 ``wave``            (N, 3)      profile sinusoid [amplitude m, period s, phase rad]
-``cfg``             (N, 8)      task configuration (``rip_env.task.task_config``)
-``last``            (N, 4)      the last reported measurement [θ1, θ2, i, d]
+``cfg``             (8, N)      task configuration (``rip_env.task.task_config``)
+``last``            (4, N)      the last reported measurement [θ1, θ2, i, d]
+``obs``             (N, D)      observations, float32, the single env's layout
+``info``            (15, N)     info rows (``N_INFO``)
 ==================  ==========  ================================================================
 """
 
@@ -52,21 +61,26 @@ from numpy.typing import NDArray
 
 from typing import Any
 
-from rip_env import dynamics, extension, params, sensors, task
-from rip_env.dynamics import advance, advance_rows
+from rip_env import dynamics, extension, params, sensors, simd, task, trig
+from rip_env.dynamics import Coefficients, advance, advance_columns, coefficients, coefficients_at
 from rip_env.extension import profile_value
 from rip_env.jitcache import source_stamp
 from rip_env.params import K_IMAX, K_S1, K_S4, K_S5, K_S6, K_S20, K_S21, K_S22, K_S30, K_S31
-from rip_env.sensors import measure
-from rip_env.task import observation, task_step
+from rip_env.simd import NoAliasCompiler
+from rip_env.sensors import sample, sensor_tuple, sensor_tuple_at
+from rip_env.task import T_STATE_OBS, observation, rates, reward, task_tuple, task_tuple_at, terminated
 
 # The small kernels of the batch loop are inlined into it at numba's IR level: a call that
-# passes array views costs more than these kernels' work (refcounts, exploded structures).
-# They are not cached on their own: their code is cached within the entry points.
-_jit_inline = numba.njit(nogil=True, inline="always")
+# passes array views costs more than these kernels' work (refcounts, exploded structures),
+# and only inlined code vectorizes. Their code is cached within the entry points.
+_jit_inline = numba.njit(nogil=True, error_model="numpy", inline="always")
 
-BLOCK = 64
-"""Envs per block of the batch kernels: small enough for the block's scratch to stay in L1."""
+BLOCK = 256
+"""Envs per block of the batch kernels (and per task of ``batch_step_parallel``): the block's
+columns stay in the L1/L2 caches from the physics pass to the sensor and task pass."""
+
+N_INFO = 15
+"""Rows of the batch ``info`` array: [time s, target m, σ (6), d m, ḋ m/s, x (4), i A]."""
 
 
 @_jit_inline
@@ -85,33 +99,39 @@ def sense(
 
     Measures the true state x = [θ1, θ̇1, θ2, θ̇2], current [A] and extension ext[0] [m]
     with the standard-normal draw ``noise[noise_index]`` into ``out`` = [θ1, θ2, i, d]
-    (``rip_env.sensors.measure``); with ``delay`` the previous sample is moved to ``held``
+    (``rip_env.sensors.sample``); with ``delay`` the previous sample is moved to ``held``
     first and reported instead. Returns the reported (θ1 rad, θ2 rad, i A, d m).
     """
-    # Element-wise copies, not held[:] = out: this runs once per env and step, and numba's
-    # slice assignment costs several times the measurement itself.
+    h0, h1, h2, h3 = out[0], out[1], out[2], out[3]
+    out[0], out[1], out[2], out[3] = sample(
+        sensor_tuple(sc), x[0], x[2], current, ext[0], noise[noise_index]
+    )
     if delay:
-        h0, h1, h2, h3 = out[0], out[1], out[2], out[3]
         held[0], held[1], held[2], held[3] = h0, h1, h2, h3
-        measure(sc, x, current, ext[0], noise[noise_index], out)
         return h0, h1, h2, h3
-    measure(sc, x, current, ext[0], noise[noise_index], out)
     return out[0], out[1], out[2], out[3]
 
 
 @_jit_inline
-def sigma_at(c: NDArray[np.float64], d: float, out: NDArray[np.float64]) -> None:
-    """Write σ at extension d [m] into ``out`` (length 6), from the plant coefficients ``c``.
+def sigma_values(p: Coefficients, d: float) -> tuple[float, float, float, float, float, float]:
+    """σ = (σ1, ..., σ6) at extension d [m] from the plant coefficients ``p``: the σ2(d) and
+    σ3(d) polynomials the dynamics evaluate; equal to ``rip_env.params.sigma(params, d)`` to
+    rounding (a few ulp)."""
+    return (
+        p[K_S1],
+        p[K_S20] + (p[K_S21] + p[K_S22] * d) * d,
+        p[K_S30] + p[K_S31] * d,
+        p[K_S4],
+        p[K_S5],
+        p[K_S6],
+    )
 
-    These are the σ2(d) and σ3(d) polynomials the dynamics kernels evaluate; they equal
-    ``rip_env.params.sigma(params, d)`` to rounding (a few ulp).
-    """
-    out[0] = c[K_S1]
-    out[1] = c[K_S20] + (c[K_S21] + c[K_S22] * d) * d
-    out[2] = c[K_S30] + c[K_S31] * d
-    out[3] = c[K_S4]
-    out[4] = c[K_S5]
-    out[5] = c[K_S6]
+
+@_jit_inline
+def sigma_at(c: NDArray[np.float64], d: float, out: NDArray[np.float64]) -> None:
+    """Write ``sigma_values`` at extension d [m] into ``out`` (length 6) for the coefficient
+    vector ``c``."""
+    out[0], out[1], out[2], out[3], out[4], out[5] = sigma_values(coefficients(c), d)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -124,17 +144,28 @@ def first_nonfinite(a: NDArray[np.floating]) -> int:
     return -1
 
 
-N_INFO = 15
-"""Columns of the batch ``info`` array: [time s, target m, σ (6), d m, ḋ m/s, x (4), i A]."""
+@_jit_inline
+def write_info(
+    info: NDArray[np.float64], k: int, time: float, target: float, p: Coefficients,
+    th1: float, w1: float, th2: float, w2: float, d: float, v: float, i: float,
+) -> None:
+    """Write column k of the batch ``info`` array (``N_INFO`` rows)."""
+    info[0, k] = time
+    info[1, k] = target
+    info[2, k], info[3, k], info[4, k], info[5, k], info[6, k], info[7, k] = sigma_values(p, d)
+    info[8, k] = d
+    info[9, k] = v
+    info[10, k], info[11, k], info[12, k], info[13, k] = th1, w1, th2, w2
+    info[14, k] = i
 
 
 @_jit_inline
 def step_block(
-    lo: int,
-    hi: int,
+    b: int,
     active: NDArray[np.bool_],
-    actions: NDArray[np.float64],
+    inputs: NDArray[np.float64],
     c: NDArray[np.float64],
+    decay: NDArray[np.float64],
     sc: NDArray[np.float64],
     x: NDArray[np.float64],
     ext: NDArray[np.float64],
@@ -161,111 +192,126 @@ def step_block(
     trunc: NDArray[np.bool_],
     info: NDArray[np.float64],
 ) -> tuple[int, int]:
-    """One control period of the active envs lo <= k < hi (array layout: module docstring).
+    """One control period of the envs of block b, lo = b·BLOCK <= k < hi = min(lo + BLOCK, N)
+    (array layout: module docstring).
 
     Per env, the sequence of ``RotaryPendulumExtensibleEnv.step`` with the simulated backend:
     saturate the command, evaluate the extension target at the previous sample time, advance
-    the plant, ``sense``, then ``rip_env.task.evaluate`` against the last reported
-    measurement. It runs as passes over the block (targets, plants stage by stage, sensors and
-    task) rather than env by env: each pass's envs are independent, so the CPU overlaps them instead
-    of waiting on one env's long chain of dependent operations at a time; the order of the
-    operations of each env, hence every result, is the same.
+    the plant, ``sense``, then the task against the last reported measurement. It runs as
+    three passes over the block: the extension targets (scalar code: profiles differ in
+    length), the plants (``advance_columns``) and the sensors and task, the last two as SIMD
+    loops.
 
-    Writes obs[k], rew[k], term[k], trunc[k] (``steps >= max_steps``; never when
-    ``max_steps <= 0``) and info[k] (``N_INFO`` columns). Returns (envs done, envs whose
-    noise block is used up).
+    Every env of the block is computed, whether ``active`` or not: an inactive env resets
+    right after this step, which overwrites every row written here. ``active`` only selects
+    the envs counted in the result. Writes obs[k], rew[k], term[k], trunc[k]
+    (``steps >= max_steps``; never when ``max_steps <= 0``) and info[:, k]. Returns (active
+    envs done, active envs whose noise block is used up).
     """
-    # The plants advance stage by stage across the block (rip_env.dynamics.advance_rows).
-    # Each env's rows are copied element by element into small per-block scratch arrays that
-    # the kernels (measure, task_step, sigma_at) work on, instead of passing them row
-    # views (x[k], ...): every view is an array structure with a reference count, and at ~10
-    # views per env that bookkeeping cost more than the sensor and task arithmetic (the batch
-    # step took 347 us at 1024 envs with views, 239 us without). Same kernels, same order.
-    u = np.empty(hi - lo)
-    tg = np.empty(hi - lo)
-    cf = np.empty(cfg.shape[1])
-    ob = np.empty(obs.shape[1], dtype=np.float32)
-    cc = np.empty(c.shape[1])
-    xx = np.empty(4)
-    ss = np.empty(sc.shape[1])
-    oo = np.empty(4)
-    sg = np.empty(6)
-    for k in range(lo, hi):
-        if active[k]:
-            imax = c[k, K_IMAX]
-            u[k - lo] = min(max(actions[k, 0], -imax), imax)
-            n = n_points[k]
-            if n == 1 and wave[k, 0] == 0.0:
-                # A constant profile: profile_value returns values[0] for every t >= 0.
-                info[k, 1] = values[k, 0]
-            else:
-                info[k, 1] = profile_value(
-                    times[k, :n], values[k, :n], wave[k, 0], wave[k, 1], wave[k, 2],
-                    steps[k] * control_dt,
-                )
-    for k in range(lo, hi):
-        if active[k]:
-            tg[k - lo] = info[k, 1]
-    advance_rows(c, x, ext, current, u, tg, h, n_sub, lo, hi, active)
+    # Block index rather than (lo, hi): a call with more than 30 arguments compiles to
+    # CALL_FUNCTION_EX, which numba cannot inline.
+    lo = max(b * BLOCK, 0)  # >= 0, and loops from 0: see rip_env.dynamics.advance_columns
+    hi = min(lo + BLOCK, current.shape[0])
+    m = hi - lo
+    u = inputs[0, lo:hi]
+    tg = inputs[1, lo:hi]
+    nz = inputs[2, lo:hi]
+    last_noise = noise.shape[1] - 1
+    # Scalar pass: the extension targets (profiles differ in length) and each env's next
+    # noise draw (an indexed load, which would keep the sensor loop from vectorizing). An
+    # inactive env may have used up its noise block: its index is clamped into the array.
+    for j in range(m):
+        k = lo + j
+        nz[j] = noise[k, min(noise_index[k], last_noise)]
+        n = n_points[k]
+        if n == 1 and wave[k, 0] == 0.0:
+            # A constant profile: profile_value returns values[0] for every t >= 0.
+            tg[j] = values[k, 0]
+        else:
+            tg[j] = profile_value(
+                times[k, :n], values[k, :n], wave[k, 0], wave[k, 1], wave[k, 2],
+                steps[k] * control_dt,
+            )
+    advance_columns(c, x, ext, current, u, tg, decay, h, n_sub, lo, hi)
     n_done = 0
     n_refill = 0
-    for k in range(lo, hi):
-        if active[k]:
-            # rip_env.core.sense on row k: with the delay the previous sample is reported.
-            h0, h1, h2, h3 = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
-            for j in range(ss.shape[0]):
-                ss[j] = sc[k, j]
-            for j in range(4):
-                xx[j] = x[k, j]
-            measure(ss, xx, current[k], ext[k, 0], noise[k, noise_index[k]], oo)
-            for j in range(4):
-                out[k, j] = oo[j]
-            if delay[k]:
-                held[k, 0], held[k, 1], held[k, 2], held[k, 3] = h0, h1, h2, h3
-                m0, m1, m2, m3 = h0, h1, h2, h3
-            else:
-                m0, m1, m2, m3 = out[k, 0], out[k, 1], out[k, 2], out[k, 3]
-            noise_index[k] += 1
-            steps[k] += 1
-            for j in range(cf.shape[0]):
-                cf[j] = cfg[k, j]
-            r, done = task_step(cf, last[k, 0], last[k, 1], m0, m1, m2, m3, u[k - lo], ob)
-            for j in range(ob.shape[0]):
-                obs[k, j] = ob[j]
-            last[k, 0] = m0
-            last[k, 1] = m1
-            last[k, 2] = m2
-            last[k, 3] = m3
-            rew[k] = r
-            term[k] = done
-            trunc[k] = max_steps > 0 and steps[k] >= max_steps
-            info[k, 0] = steps[k] * control_dt
-            for j in range(cc.shape[0]):
-                cc[j] = c[k, j]
-            d = ext[k, 0]
-            sigma_at(cc, d, sg)
-            for j in range(6):
-                info[k, 2 + j] = sg[j]
-            info[k, 8] = d
-            info[k, 9] = ext[k, 1]
-            for j in range(4):
-                info[k, 10 + j] = x[k, j]
-            info[k, 14] = current[k]
-            if done or trunc[k]:
-                n_done += 1
-            if noise_index[k] == noise.shape[1]:
-                n_refill += 1
+    for j in range(m):
+        k = lo + j
+        p = coefficients_at(c, k)
+        imax = p[K_IMAX]
+        uk = min(max(u[j], -imax), imax)
+        # sense on column k: with the delay the previous sample is reported (and moved to
+        # held, so that what is reported is held if delayed, else out).
+        h0, h1, h2, h3 = out[0, k], out[1, k], out[2, k], out[3, k]
+        m0, m1, m2, m3 = sample(
+            sensor_tuple_at(sc, k), x[0, k], x[2, k], current[k], ext[0, k], nz[j]
+        )
+        out[0, k], out[1, k], out[2, k], out[3, k] = m0, m1, m2, m3
+        dl = delay[k]
+        held[0, k] = h0 if dl else held[0, k]
+        held[1, k] = h1 if dl else held[1, k]
+        held[2, k] = h2 if dl else held[2, k]
+        held[3, k] = h3 if dl else held[3, k]
+        r0 = h0 if dl else m0
+        r1 = h1 if dl else m1
+        noise_index[k] += 1
+        steps[k] += 1
+        t = task_tuple_at(cfg, k)
+        done = terminated(t, r0, r1)
+        tr = (max_steps > 0) & (steps[k] >= max_steps)
+        rew[k] = reward(t, r0, r1, uk)
+        term[k] = done
+        trunc[k] = tr
+        # The info column (N_INFO rows), written here rather than by a helper: an inlined
+        # helper that writes into an array argument keeps this loop from vectorizing.
+        d = ext[0, k]
+        info[0, k] = steps[k] * control_dt
+        info[1, k] = tg[j]
+        info[2, k], info[3, k], info[4, k], info[5, k], info[6, k], info[7, k] = sigma_values(p, d)
+        info[8, k] = d
+        info[9, k] = ext[1, k]
+        info[10, k], info[11, k], info[12, k], info[13, k] = x[0, k], x[1, k], x[2, k], x[3, k]
+        info[14, k] = current[k]
+        n_done += active[k] & (done | tr)
+        n_refill += active[k] & (noise_index[k] == noise.shape[1])
+    # The observations (rates against the last reported measurement, which is then
+    # replaced), one loop per layout: with the row length a constant, the stores of an env's
+    # row form one group that LLVM vectorizes (``obs`` is C-contiguous).
+    flat = obs.reshape(-1)
+    if cfg[T_STATE_OBS, lo] != 0.0:
+        for j in range(m):
+            k = lo + j
+            dl = delay[k]
+            r0 = held[0, k] if dl else out[0, k]
+            r1 = held[1, k] if dl else out[1, k]
+            r2 = held[2, k] if dl else out[2, k]
+            r3 = held[3, k] if dl else out[3, k]
+            rate1, rate2 = rates(task_tuple_at(cfg, k), last[0, k], last[1, k], r0, r1)
+            flat[6 * k], flat[6 * k + 1], flat[6 * k + 2] = r0, rate1, r1
+            flat[6 * k + 3], flat[6 * k + 4], flat[6 * k + 5] = rate2, r3, r2
+            last[0, k], last[1, k], last[2, k], last[3, k] = r0, r1, r2, r3
+    else:
+        for j in range(m):
+            k = lo + j
+            dl = delay[k]
+            r0 = held[0, k] if dl else out[0, k]
+            r1 = held[1, k] if dl else out[1, k]
+            r2 = held[2, k] if dl else out[2, k]
+            r3 = held[3, k] if dl else out[3, k]
+            flat[4 * k], flat[4 * k + 1], flat[4 * k + 2], flat[4 * k + 3] = r0, r1, r2, r3
+            last[0, k], last[1, k], last[2, k], last[3, k] = r0, r1, r2, r3
     return n_done, n_refill
 
 
-@numba.njit(nogil=True)
-def reset_rows(
+@numba.njit(nogil=True, error_model="numpy")
+def reset_columns(
     ks: NDArray[np.int64],
     draws: NDArray[np.float64],
     x_low: float,
     x_width: float,
     x_fixed: NDArray[np.float64],
     c0: NDArray[np.float64],
+    decay0: NDArray[np.float64],
     sc0: NDArray[np.float64],
     delay0: NDArray[np.bool_],
     cfg0: NDArray[np.float64],
@@ -275,6 +321,7 @@ def reset_rows(
     wave0: NDArray[np.float64],
     target0: NDArray[np.float64],
     c: NDArray[np.float64],
+    decay: NDArray[np.float64],
     sc: NDArray[np.float64],
     x: NDArray[np.float64],
     ext: NDArray[np.float64],
@@ -296,34 +343,28 @@ def reset_rows(
 ) -> None:
     """Reset envs ``ks`` to their default episode (no reset options), as the single env does.
 
-    For the j-th env k = ks[j]: the default plant, sensor, task and profile rows (``*0``, one
-    row per env, layout of the module docstring) replace the episode's; the initial state is
-    x_low + x_width·draws[j] (the single env's ``uniform(-init_noise, init_noise, 4)``, whose
-    value is low + (high - low)·u for the standard uniforms u its generator draws) or, with
-    ``x_width < 0``, ``x_fixed`` (the hanging task); the extension starts at rest at
-    target0[k]; the current and the step count are 0; ``noise[k]`` must already hold the
-    reset's fresh block of standard normals. Then the first measurement (noise[k, 0], no
-    delay yet: the single backend's reset) gives last[k], held[k], obs[k] (rates 0) and
-    info[k] (``N_INFO`` columns, as ``step_block`` writes them).
+    For the j-th env k = ks[j]: the default plant, sensor, task and profile columns (``*0``,
+    layout of the module docstring, with ``times0``, ``values0``, ``wave0`` one row per env)
+    replace the episode's; the initial state is x_low + x_width·draws[j] (the single env's
+    ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u for the
+    standard uniforms u its generator draws) or, with ``x_width < 0``, ``x_fixed`` (the
+    hanging task); the extension starts at rest at target0[k]; the current and the step count
+    are 0; ``noise[k]`` must already hold the reset's fresh block of standard normals. Then
+    the first measurement (noise[k, 0], no delay yet: the single backend's reset) gives
+    last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
     """
-    cc = np.empty(c.shape[1])
-    xx = np.empty(4)
-    ss = np.empty(sc.shape[1])
-    oo = np.empty(4)
-    cf = np.empty(cfg.shape[1])
     ob = np.empty(obs.shape[1], dtype=np.float32)
-    sg = np.empty(6)
+    cf = np.empty(cfg.shape[0])
     for j in range(ks.shape[0]):
         k = ks[j]
-        for i in range(cc.shape[0]):
-            cc[i] = c0[k, i]
-            c[k, i] = cc[i]
-        for i in range(ss.shape[0]):
-            ss[i] = sc0[k, i]
-            sc[k, i] = ss[i]
-        for i in range(cf.shape[0]):
-            cf[i] = cfg0[k, i]
-            cfg[k, i] = cf[i]
+        for i in range(c.shape[0]):
+            c[i, k] = c0[i, k]
+        decay[0, k], decay[1, k] = decay0[0, k], decay0[1, k]
+        for i in range(sc.shape[0]):
+            sc[i, k] = sc0[i, k]
+        for i in range(cfg.shape[0]):
+            cfg[i, k] = cfg0[i, k]
+            cf[i] = cfg0[i, k]
         delay[k] = delay0[k]
         m = n_points0[k]
         for i in range(m):
@@ -333,37 +374,29 @@ def reset_rows(
         for i in range(3):
             wave[k, i] = wave0[k, i]
         for i in range(4):
-            xx[i] = x_low + x_width * draws[j, i] if x_width >= 0.0 else x_fixed[i]
-            x[k, i] = xx[i]
+            x[i, k] = x_low + x_width * draws[j, i] if x_width >= 0.0 else x_fixed[i]
         d = target0[k]
-        ext[k, 0], ext[k, 1], ext[k, 2] = d, 0.0, 0.0
+        ext[0, k], ext[1, k], ext[2, k] = d, 0.0, 0.0
         current[k] = 0.0
         steps[k] = 0
-        measure(ss, xx, 0.0, d, noise[k, 0], oo)
+        m0, m1, m2, m3 = sample(sensor_tuple_at(sc, k), x[0, k], x[2, k], 0.0, d, noise[k, 0])
         noise_index[k] = 1
-        for i in range(4):
-            out[k, i] = oo[i]
-            held[k, i] = oo[i]
-            last[k, i] = oo[i]
-        observation(cf, oo[0], 0.0, oo[1], 0.0, oo[2], oo[3], ob)
+        out[0, k], out[1, k], out[2, k], out[3, k] = m0, m1, m2, m3
+        held[0, k], held[1, k], held[2, k], held[3, k] = m0, m1, m2, m3
+        last[0, k], last[1, k], last[2, k], last[3, k] = m0, m1, m2, m3
+        observation(cf, m0, 0.0, m1, 0.0, m2, m3, ob)
         for i in range(ob.shape[0]):
             obs[k, i] = ob[i]
-        info[k, 0] = 0.0
-        info[k, 1] = d
-        sigma_at(cc, d, sg)
-        for i in range(6):
-            info[k, 2 + i] = sg[i]
-        info[k, 8] = d
-        info[k, 9] = 0.0
-        for i in range(4):
-            info[k, 10 + i] = xx[i]
-        info[k, 14] = 0.0
+        write_info(
+            info, k, 0.0, d, coefficients_at(c, k), x[0, k], x[1, k], x[2, k], x[3, k],
+            d, 0.0, 0.0,
+        )
 
 
 def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
     """Build the cached kernels called from Python (``stamp``: see ``rip_env.jitcache``)."""
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def sim_step(
         c: NDArray[np.float64],
         sc: NDArray[np.float64],
@@ -394,11 +427,12 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         m0, m1, m2, m3 = sense(sc, x, ext, current, noise, noise_index, out, held, delay)
         return current, m0, m1, m2, m3
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy", pipeline_class=NoAliasCompiler)
     def batch_step(
         active: NDArray[np.bool_],
-        actions: NDArray[np.float64],
+        inputs: NDArray[np.float64],
         c: NDArray[np.float64],
+        decay: NDArray[np.float64],
         sc: NDArray[np.float64],
         x: NDArray[np.float64],
         ext: NDArray[np.float64],
@@ -425,31 +459,33 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         trunc: NDArray[np.bool_],
         info: NDArray[np.float64],
     ) -> tuple[int, int]:
-        """``step_block`` over all N envs, block after block (``actions`` (N, 1) float64).
+        """``step_block`` over all N envs, block after block (``inputs`` (3, N): row 0 the
+        commands [A]; rows 1 and 2 are written: the extension targets and noise draws).
 
-        Returns (envs done, envs whose noise block is used up). Inactive envs (being reset this
-        step) are left untouched.
+        Returns (active envs done, active envs whose noise block is used up).
         """
         stamp  # noqa: B018  (part of numba's cache key)
-        n = x.shape[0]
+        n = current.shape[0]
         n_done = 0
         n_refill = 0
         for b in range((n + BLOCK - 1) // BLOCK):
-            lo = b * BLOCK
             done, refill = step_block(
-                lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
-                noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+                b, active, inputs, c, decay, sc, x, ext, current, steps,
+                noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
             n_done += done
             n_refill += refill
         return n_done, n_refill
 
-    @numba.njit(cache=True, nogil=True, parallel=True)
+    @numba.njit(
+        cache=True, nogil=True, error_model="numpy", parallel=True, pipeline_class=NoAliasCompiler
+    )
     def batch_step_parallel(
         active: NDArray[np.bool_],
-        actions: NDArray[np.float64],
+        inputs: NDArray[np.float64],
         c: NDArray[np.float64],
+        decay: NDArray[np.float64],
         sc: NDArray[np.float64],
         x: NDArray[np.float64],
         ext: NDArray[np.float64],
@@ -482,21 +518,20 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         keys entries by function and signature, not by the ``parallel`` flag.
         """
         stamp  # noqa: B018  (part of numba's cache key)
-        n = x.shape[0]
+        n = current.shape[0]
         n_done = 0
         n_refill = 0
         for b in numba.prange((n + BLOCK - 1) // BLOCK):
-            lo = b * BLOCK
             done, refill = step_block(
-                lo, min(lo + BLOCK, n), active, actions, c, sc, x, ext, current, steps, noise,
-                noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+                b, active, inputs, c, decay, sc, x, ext, current, steps,
+                noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
             n_done += done
             n_refill += refill
         return n_done, n_refill
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def batch_reset(
         ks: NDArray[np.int64],
         draws: NDArray[np.float64],
@@ -504,6 +539,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         x_width: float,
         x_fixed: NDArray[np.float64],
         c0: NDArray[np.float64],
+        decay0: NDArray[np.float64],
         sc0: NDArray[np.float64],
         delay0: NDArray[np.bool_],
         cfg0: NDArray[np.float64],
@@ -513,6 +549,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         wave0: NDArray[np.float64],
         target0: NDArray[np.float64],
         c: NDArray[np.float64],
+        decay: NDArray[np.float64],
         sc: NDArray[np.float64],
         x: NDArray[np.float64],
         ext: NDArray[np.float64],
@@ -532,17 +569,17 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         obs: NDArray[np.float32],
         info: NDArray[np.float64],
     ) -> None:
-        """``reset_rows``, called from Python (the vector env's autoresets)."""
+        """``reset_columns``, called from Python (the vector env's autoresets)."""
         stamp  # noqa: B018  (part of numba's cache key)
-        reset_rows(
-            ks, draws, x_low, x_width, x_fixed, c0, sc0, delay0, cfg0, times0, values0,
-            n_points0, wave0, target0, c, sc, x, ext, current, steps, noise, noise_index, out,
-            held, delay, times, values, n_points, wave, cfg, last, obs, info,
+        reset_columns(
+            ks, draws, x_low, x_width, x_fixed, c0, decay0, sc0, delay0, cfg0, times0, values0,
+            n_points0, wave0, target0, c, decay, sc, x, ext, current, steps, noise, noise_index,
+            out, held, delay, times, values, n_points, wave, cfg, last, obs, info,
         )
 
     return sim_step, batch_step, batch_step_parallel, batch_reset
 
 
 sim_step, batch_step, batch_step_parallel, batch_reset = _entry_points(
-    source_stamp(dynamics, extension, params, sensors, task)
+    source_stamp(dynamics, extension, params, sensors, simd, task, trig)
 )

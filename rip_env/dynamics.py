@@ -25,11 +25,14 @@ tests); they vanish at ḋ = d̈ = 0, where the model is exactly the paper's (1)
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from rip_env import params, trig
+from rip_env.jitcache import source_stamp
 from rip_env.params import (
     K_AMAX,
     K_G,
@@ -50,203 +53,147 @@ from rip_env.params import (
     PlantParams,
     kernel_coefficients,
 )
+from rip_env.trig import sincos
 
-_jit = numba.njit(cache=True, fastmath=False, nogil=True)
-# The RK4 stages are inlined into their callers at numba's IR level (their code is cached
-# within the callers): as separate calls they cost advance_rows most of its gain.
-_jit_inline = numba.njit(fastmath=False, nogil=True, inline="always")
+# error_model="numpy": a division by zero gives inf/NaN instead of raising, which keeps the
+# loops over envs free of exception branches, so that LLVM can vectorize them.
+_jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
+# The per-plant kernels are inlined into their callers at numba's IR level (their code is
+# cached within the callers): one plant's step is a few hundred floating-point operations,
+# and only inlined code can be vectorized across envs.
+_jit_inline = numba.njit(fastmath=False, nogil=True, error_model="numpy", inline="always")
+
+Coefficients = tuple[
+    float, float, float, float, float, float, float, float,
+    float, float, float, float, float, float, float, float,
+]
+"""The ``N_COEFFS`` plant coefficients as a tuple, in the order of the ``K_*`` indices."""
 
 
-@_jit
-def accelerations(
-    c: NDArray[np.float64],
-    th2: float,
-    w1: float,
-    w2: float,
-    i: float,
-    d: float,
-    v: float,
-    a: float,
+@_jit_inline
+def coefficients(c: NDArray[np.float64]) -> Coefficients:
+    """The coefficient vector ``c`` (length ``N_COEFFS``) as a tuple, for the plant kernels."""
+    return (
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7],
+        c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15],
+    )
+
+
+@_jit_inline
+def coefficients_at(c: NDArray[np.float64], k: int) -> Coefficients:
+    """Column k of a (``N_COEFFS``, N) coefficient array (one plant per column) as a tuple."""
+    return (
+        c[0, k], c[1, k], c[2, k], c[3, k], c[4, k], c[5, k], c[6, k], c[7, k],
+        c[8, k], c[9, k], c[10, k], c[11, k], c[12, k], c[13, k], c[14, k], c[15, k],
+    )
+
+
+@_jit_inline
+def joint_accelerations(
+    p: Coefficients, th2: float, w1: float, w2: float, i: float, d: float, v: float, a: float
 ) -> tuple[float, float]:
-    """Joint accelerations (θ̈1, θ̈2) [rad/s²].
-
-    ``c`` are the coefficients of ``rip_env.params.kernel_coefficients``; θ2 [rad],
-    θ̇1 = w1, θ̇2 = w2 [rad/s], current i [A], extension d [m], ḋ = v [m/s], d̈ = a [m/s²].
-    θ1 does not enter the dynamics.
-    """
-    s = math.sin(th2)
-    co = math.cos(th2)
-    s2 = c[K_S20] + (c[K_S21] + c[K_S22] * d) * d
-    s3 = c[K_S30] + c[K_S31] * d
-    s2p = c[K_S21] + 2.0 * c[K_S22] * d
-    s3p = c[K_S31]
-    rr = 0.5 * c[K_L1]
-    if w1 > 0.0:
-        sgn = 1.0
-    elif w1 < 0.0:
-        sgn = -1.0
-    else:
-        sgn = 0.0
-    m11 = c[K_S1] + s2 * s * s
+    """The equations of motion: (θ̈1, θ̈2) [rad/s²] for the coefficients ``p``, θ2 [rad],
+    θ̇1 = w1, θ̇2 = w2 [rad/s], current i [A], extension d [m], ḋ = v [m/s], d̈ = a [m/s²]."""
+    s, co = sincos(th2)
+    s2 = p[K_S20] + (p[K_S21] + p[K_S22] * d) * d
+    s3 = p[K_S30] + p[K_S31] * d
+    s2p = p[K_S21] + 2.0 * p[K_S22] * d
+    s3p = p[K_S31]
+    rr = 0.5 * p[K_L1]
+    sgn = 1.0 if w1 > 0.0 else (-1.0 if w1 < 0.0 else 0.0)
+    m11 = p[K_S1] + s2 * s * s
     m12 = -s3 * rr * co
     m22 = s2
     f1 = (
         i
         - (2.0 * s2 * s * co * w1 * w2 + s3 * rr * s * w2 * w2)
-        - c[K_S4] * w1
-        - c[K_S6] * sgn
+        - p[K_S4] * w1
+        - p[K_S6] * sgn
         - (s2p * v * s * s * w1 - 2.0 * s3p * rr * co * v * w2 - s3p * rr * s * a)
     )
-    f2 = s2 * s * co * w1 * w1 + s3 * c[K_G] * s - c[K_S5] * w2 - s2p * v * w2
-    det = m11 * m22 - m12 * m12
-    return (m22 * f1 - m12 * f2) / det, (m11 * f2 - m12 * f1) / det
+    f2 = s2 * s * co * w1 * w1 + s3 * p[K_G] * s - p[K_S5] * w2 - s2p * v * w2
+    inv_det = 1.0 / (m11 * m22 - m12 * m12)
+    return (m22 * f1 - m12 * f2) * inv_det, (m11 * f2 - m12 * f1) * inv_det
 
 
-@_jit
-def energy(c: NDArray[np.float64], th2: float, w1: float, w2: float, d: float) -> float:
-    """Mechanical energy in current units [A s² · (rad/s)² = J/kτ]: ½ θ̇ᵀ M θ̇ + σ3 g cos θ2."""
-    s = math.sin(th2)
-    co = math.cos(th2)
-    s2 = c[K_S20] + (c[K_S21] + c[K_S22] * d) * d
-    s3 = c[K_S30] + c[K_S31] * d
-    rr = 0.5 * c[K_L1]
-    kin = 0.5 * ((c[K_S1] + s2 * s * s) * w1 * w1 + s2 * w2 * w2) - s3 * rr * co * w1 * w2
-    return kin + s3 * c[K_G] * co
+@_jit_inline
+def current_decay(tau: float, h: float) -> tuple[float, float]:
+    """(exp(−h/2τ), exp(−h/τ)): how much of the gap between the current and its command is left
+    after half a step and a step of h [s] of the first-order current loop with time constant
+    τ [s]; (0, 0) for τ <= 0 (the current follows the command at once).
 
-
-@_jit
-def _current_at(c: NDArray[np.float64], i0: float, i_cmd: float, t: float) -> float:
-    """Motor current [A] a time t [s] into a step that started at i0 with command i_cmd."""
-    tau = c[K_TAU_I]
+    They depend only on τ and h, so the vector env computes them when a plant is set, not at
+    every step (``exp`` is a C library call, which would keep its loop from vectorizing).
+    """
     if tau <= 0.0:
-        return i_cmd
-    return i_cmd + (i0 - i_cmd) * math.exp(-t / tau)
+        return 0.0, 0.0
+    return math.exp(-(0.5 * h) / tau), math.exp(-h / tau)
 
 
 @_jit_inline
-def rk4_first(
-    c: NDArray[np.float64],
-    th2: float,
-    w1: float,
-    w2: float,
-    i0: float,
-    i_cmd: float,
-    d: float,
-    v: float,
-    a: float,
-) -> tuple[float, float, float, float]:
-    """Stage 1 of ``rk4_step`` (t = 0): the slope k1 = (θ̇1, θ̈1, θ̇2, θ̈2) at (θ2, θ̇1, θ̇2)."""
-    a1, b1 = accelerations(c, th2, w1, w2, _current_at(c, i0, i_cmd, 0.0), d, v, a)
-    return w1, a1, w2, b1
-
-
-@_jit_inline
-def rk4_mid(
-    c: NDArray[np.float64],
-    th2: float,
-    w1: float,
-    w2: float,
-    i0: float,
-    i_cmd: float,
-    d: float,
-    v: float,
-    a: float,
-    h: float,
-    ka1: float,
-    kw2: float,
-    kb2: float,
-) -> tuple[float, float, float, float]:
-    """Stage 2 or 3 of ``rk4_step`` (t = h/2): the slope at the state moved by h/2 along the
-    previous stage's slope (·, ka1, kw2, kb2)."""
-    hh = 0.5 * h
-    dm = d + v * hh + 0.5 * a * hh * hh
-    vm = v + a * hh
-    i_b = _current_at(c, i0, i_cmd, hh)
-    wm1 = w1 + hh * ka1
-    wm2 = w2 + hh * kb2
-    am, bm = accelerations(c, th2 + hh * kw2, wm1, wm2, i_b, dm, vm, a)
-    return wm1, am, wm2, bm
-
-
-@_jit_inline
-def rk4_last(
-    c: NDArray[np.float64],
+def rk4(
+    p: Coefficients,
     th1: float,
     w1: float,
     th2: float,
     w2: float,
     i0: float,
     i_cmd: float,
+    decay_half: float,
+    decay_full: float,
     d: float,
     v: float,
     a: float,
     h: float,
-    k1: tuple[float, float, float, float],
-    k2: tuple[float, float, float, float],
-    k3: tuple[float, float, float, float],
 ) -> tuple[float, float, float, float, float]:
-    """Stage 4 of ``rk4_step`` (t = h) and the update from the slopes k1, k2, k3: returns
-    the new (θ1, θ̇1, θ2, θ̇2) and the current [A] at the step's end."""
+    """One RK4 step of h [s] of x = (θ1, θ̇1, θ2, θ̇2): returns the new x and the current [A].
+
+    The command i_cmd [A] is held (zero-order hold; it must already be saturated) and the
+    current follows it from i0 through the first-order loop (``current_decay`` gives
+    ``decay_half``, ``decay_full``); the extension moves with constant acceleration a [m/s²]
+    over the step from (d m, v m/s).
+    """
+    hh = 0.5 * h
+    # Without a current loop (decays 0) the current is the command from the step's start.
+    i_s = i0 if decay_half > 0.0 else i_cmd
+    i_h = i_cmd + (i0 - i_cmd) * decay_half
+    i_e = i_cmd + (i0 - i_cmd) * decay_full
+    dm = d + v * hh + 0.5 * a * hh * hh
+    vm = v + a * hh
     de = d + v * h + 0.5 * a * h * h
     ve = v + a * h
-    i_e = _current_at(c, i0, i_cmd, h)
-    a4, b4 = accelerations(c, th2 + h * k3[2], w1 + h * k3[1], w2 + h * k3[3], i_e, de, ve, a)
-    k4 = (w1 + h * k3[1], a4, w2 + h * k3[3], b4)
+    a1, b1 = joint_accelerations(p, th2, w1, w2, i_s, d, v, a)
+    w1_2, w2_2 = w1 + hh * a1, w2 + hh * b1
+    a2, b2 = joint_accelerations(p, th2 + hh * w2, w1_2, w2_2, i_h, dm, vm, a)
+    w1_3, w2_3 = w1 + hh * a2, w2 + hh * b2
+    a3, b3 = joint_accelerations(p, th2 + hh * w2_2, w1_3, w2_3, i_h, dm, vm, a)
+    w1_4, w2_4 = w1 + h * a3, w2 + h * b3
+    a4, b4 = joint_accelerations(p, th2 + h * w2_3, w1_4, w2_4, i_e, de, ve, a)
     return (
-        th1 + h / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-        w1 + h / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-        th2 + h / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-        w2 + h / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        th1 + h / 6.0 * (w1 + 2.0 * w1_2 + 2.0 * w1_3 + w1_4),
+        w1 + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        th2 + h / 6.0 * (w2 + 2.0 * w2_2 + 2.0 * w2_3 + w2_4),
+        w2 + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4),
         i_e,
     )
 
 
-@_jit
-def rk4_step(
-    c: NDArray[np.float64],
-    x: NDArray[np.float64],
-    i0: float,
-    i_cmd: float,
-    d: float,
-    v: float,
-    a: float,
-    h: float,
-) -> float:
-    """Advance x = [θ1, θ̇1, θ2, θ̇2] in place by one RK4 step of h [s].
-
-    The current command i_cmd [A] is held (zero-order hold; it must already be saturated) and
-    the current follows it through the first-order loop from i0; the extension moves with
-    constant acceleration a over the step from (d, v). Returns the current at the step's end.
-    The four stages are ``rk4_first``, ``rk4_mid`` (twice) and ``rk4_last``, which
-    ``advance_rows`` runs stage by stage across many plants.
-    """
-    th1, w1, th2, w2 = x[0], x[1], x[2], x[3]
-    k1 = rk4_first(c, th2, w1, w2, i0, i_cmd, d, v, a)
-    k2 = rk4_mid(c, th2, w1, w2, i0, i_cmd, d, v, a, h, k1[1], k1[2], k1[3])
-    k3 = rk4_mid(c, th2, w1, w2, i0, i_cmd, d, v, a, h, k2[1], k2[2], k2[3])
-    x[0], x[1], x[2], x[3], i_e = rk4_last(c, th1, w1, th2, w2, i0, i_cmd, d, v, a, h, k1, k2, k3)
-    return i_e
-
-
 @_jit_inline
-def extension_update(
-    c: NDArray[np.float64], d: float, v: float, a: float, h: float
-) -> tuple[float, float]:
+def extension_update(p: Coefficients, d: float, v: float, a: float, h: float) -> tuple[float, float]:
     """Extension (d m, ḋ m/s) after a step of h [s] at constant acceleration a [m/s²] from
     (d, v), stopped at the ends of the stroke."""
     d_new = d + v * h + 0.5 * a * h * h
     v_new = v + a * h
+    stroke = p[K_STROKE]
     if d_new < 0.0:
         d_new, v_new = 0.0, 0.0
-    elif d_new > c[K_STROKE]:
-        d_new, v_new = c[K_STROKE], 0.0
+    if d_new > stroke:
+        d_new, v_new = stroke, 0.0
     return d_new, v_new
 
 
-@_jit
-def drive_acceleration(
-    c: NDArray[np.float64], d: float, v: float, target: float, h: float
-) -> float:
+@_jit_inline
+def drive(p: Coefficients, d: float, v: float, target: float, h: float) -> float:
     """Extension drive: acceleration [m/s²] for the next step of h [s] towards ``target`` [m].
 
     A discrete time-optimal tracker within the drive's speed and acceleration limits. With
@@ -259,151 +206,191 @@ def drive_acceleration(
     the distance left halves every step. The result is clipped to ±v_max and the
     acceleration to ±a_max; the target is clipped to the stroke.
     """
-    vmax = c[K_VMAX]
-    amax = c[K_AMAX]
-    tgt = min(max(target, 0.0), c[K_STROKE])
+    vmax = p[K_VMAX]
+    amax = p[K_AMAX]
+    tgt = min(max(target, 0.0), p[K_STROKE])
     e = tgt - (d + 0.5 * v * h)
     half = 0.5 * amax * h
     v_des = math.sqrt(half * half + 2.0 * amax * abs(e)) - half
     v_lin = abs(e) / (2.0 * h)
-    if v_lin < v_des:
-        v_des = v_lin
-    if v_des > vmax:
-        v_des = vmax
-    if e < 0.0:
-        v_des = -v_des
+    v_des = v_lin if v_lin < v_des else v_des
+    v_des = vmax if v_des > vmax else v_des
+    v_des = -v_des if e < 0.0 else v_des
     acc = (v_des - v) / h
-    if acc > amax:
-        acc = amax
-    elif acc < -amax:
-        acc = -amax
+    acc = amax if acc > amax else acc
+    acc = -amax if acc < -amax else acc
     return acc
 
 
-@_jit
-def advance(
-    c: NDArray[np.float64],
-    x: NDArray[np.float64],
-    ext: NDArray[np.float64],
-    current: float,
-    i_cmd: float,
-    d_target: float,
+@_jit_inline
+def substep(
+    p: Coefficients,
+    th1: float,
+    w1: float,
+    th2: float,
+    w2: float,
+    d: float,
+    v: float,
+    i0: float,
+    u: float,
+    target: float,
+    decay_half: float,
+    decay_full: float,
     h: float,
-    n_sub: int,
-) -> float:
-    """Advance one plant by ``n_sub`` physics steps of h [s] with the command held.
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """One physics step of h [s] of one plant: the drive, ``rk4``, the stroke clamp.
 
-    x = [θ1, θ̇1, θ2, θ̇2] and ext = [d m, ḋ m/s, d̈ m/s²] are updated in place; the command
-    i_cmd [A] is saturated at ±i_max here. Returns the motor current [A] at the end.
+    u [A] is the saturated command, ``target`` [m] the extension target. Returns the new
+    (θ1, θ̇1, θ2, θ̇2, d, ḋ, d̈, i). Every simulator path runs each plant through this.
     """
-    imax = c[K_IMAX]
-    u = min(max(i_cmd, -imax), imax)
-    for _ in range(n_sub):
-        d, v = ext[0], ext[1]
-        acc = drive_acceleration(c, d, v, d_target, h)
-        current = rk4_step(c, x, current, u, d, v, acc, h)
-        d_new, v_new = extension_update(c, d, v, acc, h)
-        ext[0], ext[1], ext[2] = d_new, v_new, acc
-    return current
+    acc = drive(p, d, v, target, h)
+    th1, w1, th2, w2, i_e = rk4(p, th1, w1, th2, w2, i0, u, decay_half, decay_full, d, v, acc, h)
+    d_new, v_new = extension_update(p, d, v, acc, h)
+    return th1, w1, th2, w2, d_new, v_new, acc, i_e
 
 
-@_jit
-def advance_rows(
+@_jit_inline
+def advance_columns(
     c: NDArray[np.float64],
     x: NDArray[np.float64],
     ext: NDArray[np.float64],
     current: NDArray[np.float64],
     i_cmd: NDArray[np.float64],
     d_target: NDArray[np.float64],
+    decay: NDArray[np.float64],
     h: float,
     n_sub: int,
     lo: int,
     hi: int,
-    active: NDArray[np.bool_],
 ) -> None:
-    """``advance`` for the plants lo <= k < hi with active[k], stage by stage across them.
+    """``advance`` for the plants lo <= k < hi, stored one per column, in a loop that LLVM
+    vectorizes.
 
-    c (N, N_COEFFS), x (N, 4), ext (N, 3), current (N,) are updated in place; i_cmd and
-    d_target are indexed by k - lo (length hi - lo). Each plant gets exactly the operations
-    of ``advance`` (the drive, ``rk4_step``'s four stages and its update, the stroke clamp), in
-    the same order, hence bit-identical results (the same stage kernels ``rk4_first``,
-    ``rk4_mid``, ``rk4_last`` and ``extension_update``). The order across plants differs: each
-    RK4 stage runs for all plants of the range before the next stage. One plant's step is a long
-    chain of dependent operations (sin, cos and two divisions per stage), which leaves the
-    CPU waiting; the stages of different plants are independent, so the CPU overlaps them.
+    c (``N_COEFFS``, N), x (4, N), ext (3, N), current (N,) are updated in place; decay
+    (2, N) holds each plant's ``current_decay(τ_i, h)``; i_cmd [A] (saturated here) and
+    d_target [m] are indexed by k - lo (length hi - lo). Each plant gets exactly the
+    operations of ``advance``, hence bit-identical results: SIMD lanes compute IEEE operations
+    as the scalar unit does, and no C library call (``rip_env.trig``) or exception branch
+    (error_model "numpy") breaks the loop. Inlined into the vector env's step
+    (``rip_env.core``).
     """
-    m = hi - lo
-    # Per plant: u, d, v, a, i0, then the slopes k1, k2, k3 (4 each).
-    s = np.empty((m, 17))
-    for k in range(lo, hi):
-        if active[k]:
-            imax = c[k, K_IMAX]
-            s[k - lo, 0] = min(max(i_cmd[k - lo], -imax), imax)
+    # A loop from 0 and lo >= 0 let LLVM prove every index non-negative, which removes
+    # numba's negative-index wraparound from the addresses; without that it cannot vectorize.
+    lo = max(lo, 0)
     for _ in range(n_sub):
-        for k in range(lo, hi):
-            if active[k]:
-                j = k - lo
-                ck = c[k]
-                d, v, i0 = ext[k, 0], ext[k, 1], current[k]
-                acc = drive_acceleration(ck, d, v, d_target[j], h)
-                s[j, 1], s[j, 2], s[j, 3], s[j, 4] = d, v, acc, i0
-                s[j, 5], s[j, 6], s[j, 7], s[j, 8] = rk4_first(
-                    ck, x[k, 2], x[k, 1], x[k, 3], i0, s[j, 0], d, v, acc
-                )
-        for p in (5, 9):
-            for k in range(lo, hi):
-                if active[k]:
-                    j = k - lo
-                    s[j, p + 4], s[j, p + 5], s[j, p + 6], s[j, p + 7] = rk4_mid(
-                        c[k], x[k, 2], x[k, 1], x[k, 3], s[j, 4], s[j, 0], s[j, 1], s[j, 2],
-                        s[j, 3], h, s[j, p + 1], s[j, p + 2], s[j, p + 3],
-                    )
-        for k in range(lo, hi):
-            if active[k]:
-                j = k - lo
-                ck = c[k]
-                d, v, acc = s[j, 1], s[j, 2], s[j, 3]
-                x[k, 0], x[k, 1], x[k, 2], x[k, 3], current[k] = rk4_last(
-                    ck, x[k, 0], x[k, 1], x[k, 2], x[k, 3], s[j, 4], s[j, 0], d, v, acc, h,
-                    (s[j, 5], s[j, 6], s[j, 7], s[j, 8]),
-                    (s[j, 9], s[j, 10], s[j, 11], s[j, 12]),
-                    (s[j, 13], s[j, 14], s[j, 15], s[j, 16]),
-                )
-                d_new, v_new = extension_update(ck, d, v, acc, h)
-                ext[k, 0], ext[k, 1], ext[k, 2] = d_new, v_new, acc
+        for j in range(hi - lo):
+            k = lo + j
+            p = coefficients_at(c, k)
+            imax = p[K_IMAX]
+            u = min(max(i_cmd[j], -imax), imax)
+            (x[0, k], x[1, k], x[2, k], x[3, k], ext[0, k], ext[1, k], ext[2, k],
+             current[k]) = substep(
+                p, x[0, k], x[1, k], x[2, k], x[3, k], ext[0, k], ext[1, k], current[k], u,
+                d_target[j], decay[0, k], decay[1, k], h,
+            )
 
 
-@_jit
-def advance_batch(
-    c: NDArray[np.float64],
-    x: NDArray[np.float64],
-    ext: NDArray[np.float64],
-    current: NDArray[np.float64],
-    i_cmd: NDArray[np.float64],
-    d_target: NDArray[np.float64],
-    h: float,
-    n_sub: int,
-) -> None:
-    """``advance`` for N plants: c (N, N_COEFFS), x (N, 4), ext (N, 3), current, i_cmd,
-    d_target (N,). All arrays are updated in place."""
-    # Each env's rows go through small scratch arrays, copied element by element, rather than
-    # as row views (c[k], ...): a view is an array structure with a reference count, whose
-    # bookkeeping costs a noticeable part of one plant's step.
-    cc = np.empty(c.shape[1])
-    xx = np.empty(4)
-    ee = np.empty(3)
-    for k in range(x.shape[0]):
-        for j in range(cc.shape[0]):
-            cc[j] = c[k, j]
-        for j in range(4):
-            xx[j] = x[k, j]
-        for j in range(3):
-            ee[j] = ext[k, j]
-        current[k] = advance(cc, xx, ee, current[k], i_cmd[k], d_target[k], h, n_sub)
-        for j in range(4):
-            x[k, j] = xx[j]
-        for j in range(3):
-            ext[k, j] = ee[j]
+def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any, Any]:
+    """Build the cached kernels called from Python and from ``rip_env.core`` (``stamp``: the
+    sources of the modules they compile in, see ``rip_env.jitcache``)."""
+
+    @_jit
+    def accelerations(
+        c: NDArray[np.float64],
+        th2: float,
+        w1: float,
+        w2: float,
+        i: float,
+        d: float,
+        v: float,
+        a: float,
+    ) -> tuple[float, float]:
+        """Joint accelerations (θ̈1, θ̈2) [rad/s²] (``joint_accelerations``).
+
+        ``c`` are the coefficients of ``rip_env.params.kernel_coefficients``; θ2 [rad],
+        θ̇1 = w1, θ̇2 = w2 [rad/s], current i [A], extension d [m], ḋ = v [m/s], d̈ = a [m/s²].
+        θ1 does not enter the dynamics.
+        """
+        stamp  # noqa: B018  (part of numba's cache key: rip_env.jitcache)
+        return joint_accelerations(coefficients(c), th2, w1, w2, i, d, v, a)
+
+    @_jit
+    def energy(c: NDArray[np.float64], th2: float, w1: float, w2: float, d: float) -> float:
+        """Mechanical energy in current units [A s² · (rad/s)² = J/kτ]: ½ θ̇ᵀ M θ̇ + σ3 g cos θ2."""
+        stamp  # noqa: B018  (part of numba's cache key: rip_env.jitcache)
+        s, co = sincos(th2)
+        s2 = c[K_S20] + (c[K_S21] + c[K_S22] * d) * d
+        s3 = c[K_S30] + c[K_S31] * d
+        rr = 0.5 * c[K_L1]
+        kin = 0.5 * ((c[K_S1] + s2 * s * s) * w1 * w1 + s2 * w2 * w2) - s3 * rr * co * w1 * w2
+        return kin + s3 * c[K_G] * co
+
+    @_jit
+    def rk4_step(
+        c: NDArray[np.float64],
+        x: NDArray[np.float64],
+        i0: float,
+        i_cmd: float,
+        d: float,
+        v: float,
+        a: float,
+        h: float,
+    ) -> float:
+        """Advance x = [θ1, θ̇1, θ2, θ̇2] in place by one RK4 step of h [s] (``rk4``).
+
+        The current command i_cmd [A] is held (it must already be saturated) and the current
+        follows it from i0; the extension moves with constant acceleration a over the step from
+        (d, v). Returns the current at the step's end.
+        """
+        stamp  # noqa: B018  (part of numba's cache key: rip_env.jitcache)
+        dh, df = current_decay(c[K_TAU_I], h)
+        x[0], x[1], x[2], x[3], i_e = rk4(coefficients(c), x[0], x[1], x[2], x[3], i0, i_cmd, dh, df, d, v, a, h)
+        return i_e
+
+    @_jit
+    def drive_acceleration(c: NDArray[np.float64], d: float, v: float, target: float, h: float) -> float:
+        """``drive`` for the coefficient vector ``c``: acceleration [m/s²] towards ``target`` [m]
+        from (d m, v m/s) for a step of h [s]."""
+        stamp  # noqa: B018  (part of numba's cache key: rip_env.jitcache)
+        return drive(coefficients(c), d, v, target, h)
+
+    @_jit
+    def advance(
+        c: NDArray[np.float64],
+        x: NDArray[np.float64],
+        ext: NDArray[np.float64],
+        current: float,
+        i_cmd: float,
+        d_target: float,
+        h: float,
+        n_sub: int,
+    ) -> float:
+        """Advance one plant by ``n_sub`` physics steps of h [s] with the command held.
+
+        x = [θ1, θ̇1, θ2, θ̇2] and ext = [d m, ḋ m/s, d̈ m/s²] are updated in place; the command
+        i_cmd [A] is saturated at ±i_max here. Returns the motor current [A] at the end.
+        """
+        stamp  # noqa: B018  (part of numba's cache key: rip_env.jitcache)
+        p = coefficients(c)
+        imax = p[K_IMAX]
+        u = min(max(i_cmd, -imax), imax)
+        dh, df = current_decay(p[K_TAU_I], h)
+        th1, w1, th2, w2, d, v, acc = x[0], x[1], x[2], x[3], ext[0], ext[1], ext[2]
+        for _ in range(n_sub):
+            th1, w1, th2, w2, d, v, acc, current = substep(
+                p, th1, w1, th2, w2, d, v, current, u, d_target, dh, df, h
+            )
+        x[0], x[1], x[2], x[3] = th1, w1, th2, w2
+        ext[0], ext[1], ext[2] = d, v, acc
+        return current
+
+    return accelerations, energy, rk4_step, drive_acceleration, advance
+
+
+
+accelerations, energy, rk4_step, drive_acceleration, advance = _entry_points(
+    source_stamp(params, trig)
+)
 
 
 def forward_dynamics(
@@ -427,7 +414,7 @@ def forward_dynamics(
 def mass_matrix(params: PlantParams, theta2: float, extension: float = 0.0) -> NDArray[np.float64]:
     """M(θ2, d) in current units [A s²], shape (2, 2)."""
     c = kernel_coefficients(params)
-    s, co = math.sin(theta2), math.cos(theta2)
+    s, co = sincos(theta2)
     s2 = c[K_S20] + (c[K_S21] + c[K_S22] * extension) * extension
     s3 = c[K_S30] + c[K_S31] * extension
     m12 = -s3 * 0.5 * c[K_L1] * co

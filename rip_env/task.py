@@ -32,16 +32,16 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from rip_env import sensors
 from rip_env.jitcache import source_stamp
-from rip_env.sensors import wrap_angle
+from rip_env import trig
+from rip_env.trig import wrap_angle
 
 T_DT, T_W1, T_W2, T_WI, T_THETA2_LIMIT, T_ARM_TRAVEL, T_BALANCE, T_STATE_OBS = range(8)
 N_TASK_COEFFS = 8
 
 # Inlined into compiled callers, where a call would cost more than the kernels' work. Not
 # cached: their code is cached as part of the entry points below and of the batch loop.
-_inline = numba.njit(nogil=True, inline="always")
+_inline = numba.njit(nogil=True, error_model="numpy", inline="always")
 
 
 def task_config(
@@ -77,6 +77,22 @@ def task_config(
     return cfg
 
 
+TaskCoefficients = tuple[float, float, float, float, float, float, float, float]
+"""The ``N_TASK_COEFFS`` task coefficients as a tuple, in the order of the ``T_*`` indices."""
+
+
+@_inline
+def task_tuple(cfg: NDArray[np.float64]) -> TaskCoefficients:
+    """The configuration vector ``cfg`` (length ``N_TASK_COEFFS``) as a tuple."""
+    return cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6], cfg[7]
+
+
+@_inline
+def task_tuple_at(cfg: NDArray[np.float64], k: int) -> TaskCoefficients:
+    """Column k of a (``N_TASK_COEFFS``, N) configuration array as a tuple."""
+    return cfg[0, k], cfg[1, k], cfg[2, k], cfg[3, k], cfg[4, k], cfg[5, k], cfg[6, k], cfg[7, k]
+
+
 @_inline
 def observation(
     cfg: NDArray[np.float64],
@@ -107,22 +123,29 @@ def observation(
 
 
 @_inline
-def reward(cfg: NDArray[np.float64], theta1: float, theta2: float, u: float) -> float:
-    """Per-step reward from the measured angles θ1, θ2 [rad] and the applied command u [A]."""
-    if cfg[T_BALANCE] != 0.0:
-        dev = theta2
-    else:
-        dev = wrap_angle(theta2 - math.pi)
-    cost = cfg[T_W1] * theta1 * theta1 + cfg[T_W2] * dev * dev + cfg[T_WI] * u * u
-    return cfg[T_DT] * (2.0 - min(cost, 1.0))
+def rates(
+    t: TaskCoefficients, prev_theta1: float, prev_theta2: float, theta1: float, theta2: float
+) -> tuple[float, float]:
+    """Backward-difference rates (θ̇1, θ̇2) [rad/s] from the previous and the new measured
+    angles [rad], one ``control_dt`` apart (θ2's difference wrapped)."""
+    dt = t[T_DT]
+    return (theta1 - prev_theta1) / dt, wrap_angle(theta2 - prev_theta2) / dt
 
 
 @_inline
-def terminated(cfg: NDArray[np.float64], theta1: float, theta2: float) -> bool:
+def reward(t: TaskCoefficients, theta1: float, theta2: float, u: float) -> float:
+    """Per-step reward from the measured angles θ1, θ2 [rad] and the applied command u [A]."""
+    dev = theta2 if t[T_BALANCE] != 0.0 else wrap_angle(theta2 - math.pi)
+    cost = t[T_W1] * theta1 * theta1 + t[T_W2] * dev * dev + t[T_WI] * u * u
+    return t[T_DT] * (2.0 - min(cost, 1.0))
+
+
+@_inline
+def terminated(t: TaskCoefficients, theta1: float, theta2: float) -> bool:
     """Whether the measured angles θ1, θ2 [rad] end the episode."""
-    if abs(theta1) > cfg[T_ARM_TRAVEL]:
-        return True
-    return cfg[T_BALANCE] != 0.0 and abs(theta2) > cfg[T_THETA2_LIMIT]
+    return (abs(theta1) > t[T_ARM_TRAVEL]) | (
+        (t[T_BALANCE] != 0.0) & (abs(theta2) > t[T_THETA2_LIMIT])
+    )
 
 
 @_inline
@@ -143,17 +166,16 @@ def task_step(
     ``theta1, theta2, current, extension`` the new measurement [rad, rad, A, m] and ``u`` the
     applied (saturated) command [A].
     """
-    dt = cfg[T_DT]
-    rate1 = (theta1 - prev_theta1) / dt
-    rate2 = wrap_angle(theta2 - prev_theta2) / dt
+    t = task_tuple(cfg)
+    rate1, rate2 = rates(t, prev_theta1, prev_theta2, theta1, theta2)
     observation(cfg, theta1, rate1, theta2, rate2, current, extension, obs)
-    return reward(cfg, theta1, theta2, u), terminated(cfg, theta1, theta2)
+    return reward(t, theta1, theta2, u), terminated(t, theta1, theta2)
 
 
 def _entry_points(stamp: str) -> tuple[Any, Any]:
     """Build the cached Python entry points (``stamp``: see ``rip_env.jitcache``)."""
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def evaluate(
         cfg: NDArray[np.float64],
         prev_theta1: float,
@@ -169,7 +191,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any]:
         stamp  # noqa: B018  (part of numba's cache key)
         return task_step(cfg, prev_theta1, prev_theta2, theta1, theta2, current, extension, u, obs)
 
-    @numba.njit(cache=True, nogil=True)
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
     def write_observation(
         cfg: NDArray[np.float64],
         theta1: float,
@@ -187,4 +209,4 @@ def _entry_points(stamp: str) -> tuple[Any, Any]:
     return evaluate, write_observation
 
 
-evaluate, write_observation = _entry_points(source_stamp(sensors))
+evaluate, write_observation = _entry_points(source_stamp(trig))

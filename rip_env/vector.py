@@ -53,14 +53,15 @@ from rip_env.core import N_INFO, batch_reset, batch_step, batch_step_parallel, f
 from rip_env.env import RotaryPendulumExtensibleEnv
 from rip_env.extension import parse_extension
 from rip_env.errors import InvalidActionError, InvalidOptionError
-from rip_env.params import PlantParams, SensorParams, kernel_coefficients
+from rip_env.dynamics import current_decay
+from rip_env.params import K_TAU_I, PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import sensor_coefficients
 from rip_env.task import N_TASK_COEFFS
 
 _PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
 
-# Columns of the per-step info array (rip_env.core.step_block) and the info key of each.
-_INFO_COLUMNS: tuple[tuple[str, slice | int], ...] = (
+# Rows of the per-step info array (rip_env.core.write_info) and the info key of each.
+_INFO_ROWS: tuple[tuple[str, slice | int], ...] = (
     ("time", 0),
     ("extension_target", 1),
     ("sigma", slice(2, 8)),
@@ -169,25 +170,27 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
         self._obs_dim = int(self.single_observation_space.shape[0])
 
+        # Batch arrays, one env per column (layout in rip_env.core).
         st = backend.state()
-        self._c = np.zeros((n, st.c.shape[0]))
-        self._sc = np.zeros((n, st.sc.shape[0]))
-        self._x = np.zeros((n, 4))
-        self._ext = np.zeros((n, 3))
+        self._c = np.zeros((st.c.shape[0], n))
+        self._decay = np.zeros((2, n))
+        self._sc = np.zeros((st.sc.shape[0], n))
+        self._x = np.zeros((4, n))
+        self._ext = np.zeros((3, n))
         self._current = np.zeros(n)
         self._steps = np.zeros(n, dtype=np.int64)
         self._noise = np.zeros((n, NOISE_BLOCK))
         self._noise_index = np.zeros(n, dtype=np.int64)
-        self._out = np.zeros((n, 4))
-        self._held = np.zeros((n, 4))
+        self._out = np.zeros((4, n))
+        self._held = np.zeros((4, n))
         self._delay = np.zeros(n, dtype=np.bool_)
         self._times = np.zeros((n, 1))
         self._values = np.zeros((n, 1))
         self._n_points = np.ones(n, dtype=np.int64)
         self._wave = np.zeros((n, 3))
         self._wave[:, 1] = 1.0
-        self._cfg = np.zeros((n, N_TASK_COEFFS))
-        self._last = np.zeros((n, 4))
+        self._cfg = np.zeros((N_TASK_COEFFS, n))
+        self._last = np.zeros((4, n))
         # Each env's generator, taken from its single env at every reset.
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._active = np.ones(n, dtype=np.bool_)
@@ -195,6 +198,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._n_done = 0
         self._n_refill = 0
         self._needs_reset = True
+        # Per-step kernel inputs: [command A, extension target m, noise draw] per env.
+        self._inputs = np.zeros((3, n))
         self._mask = np.ones(n, dtype=np.bool_)
         self._mask.flags.writeable = False
         self.parallel = parallel
@@ -214,10 +219,13 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         """
         n = self.num_envs
         first = self._envs[0]
-        self._c0 = np.stack([kernel_coefficients(env.params) for env in self._envs])
-        self._sc0 = np.stack([sensor_coefficients(env.sensor_params) for env in self._envs])
+        self._c0 = np.stack([kernel_coefficients(env.params) for env in self._envs], axis=1)
+        self._decay0 = np.array(
+            [current_decay(env.params.current_time_constant, self._h) for env in self._envs]
+        ).T.copy()
+        self._sc0 = np.stack([sensor_coefficients(env.sensor_params) for env in self._envs], axis=1)
         self._delay0 = np.array([bool(env.sensor_params.delay_samples) for env in self._envs])
-        self._cfg0 = np.stack([env._task().copy() for env in self._envs])
+        self._cfg0 = np.stack([env._task().copy() for env in self._envs], axis=1)
         profiles = []
         fast = np.zeros(n, dtype=np.bool_)
         for k, env in enumerate(self._envs):
@@ -267,8 +275,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
                 rng.standard_normal(out=self._noise[k])
             batch_reset(
                 fast.astype(np.int64), self._draws, self._x_low, self._x_width, self._x_fixed,
-                self._c0, self._sc0, self._delay0, self._cfg0, self._times0, self._values0,
-                self._n_points0, self._wave0, self._target0, self._c, self._sc, self._x,
+                self._c0, self._decay0, self._sc0, self._delay0, self._cfg0, self._times0,
+                self._values0, self._n_points0, self._wave0, self._target0, self._c,
+                self._decay, self._sc, self._x,
                 self._ext, self._current, self._steps, self._noise, self._noise_index,
                 self._out, self._held, self._delay, self._times, self._values, self._n_points,
                 self._wave, self._cfg, self._last, obs, info,
@@ -276,7 +285,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         if fast.shape[0] < ks.shape[0]:
             for k in ks[~self._fast_reset[ks]]:
                 obs[k], sub_info = self._reset_one(int(k), None, None)
-                self._info_row(info[k], sub_info)
+                self._info_row(info[:, k], sub_info)
 
     # ------------------------------------------------------------------ options
     def _per_env(self, key: str, value: Any) -> list[Any]:
@@ -339,16 +348,17 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         obs, info = env.reset(seed=seed, options=options)
         backend = cast(SimBackend, env._backend)
         st = backend.state()
-        self._c[k] = st.c
-        self._sc[k] = st.sc
-        self._x[k] = st.x
-        self._ext[k] = st.ext
+        self._c[:, k] = st.c
+        self._decay[:, k] = current_decay(float(st.c[K_TAU_I]), self._h)
+        self._sc[:, k] = st.sc
+        self._x[:, k] = st.x
+        self._ext[:, k] = st.ext
         self._current[k] = st.current
         self._steps[k] = st.steps
         self._noise[k] = st.noise
         self._noise_index[k] = st.noise_index
-        self._out[k] = st.out
-        self._held[k] = st.held
+        self._out[:, k] = st.out
+        self._held[:, k] = st.held
         self._delay[k] = st.delay
         self._rngs[k] = st.rng
         # The batch holds the only copy of the noise block from here on.
@@ -363,22 +373,23 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._values[k, :m] = profile.values
         self._n_points[k] = m
         self._wave[k] = (profile.amplitude, profile.period, profile.phase)
-        self._cfg[k] = env._task()
+        self._cfg[:, k] = env._task()
         last = cast(Measurement, env._last)
-        self._last[k] = (last.theta1, last.theta2, last.current, last.extension)
+        self._last[:, k] = (last.theta1, last.theta2, last.current, last.extension)
         return obs, info
 
     def _info_dict(self, info: NDArray[np.float64]) -> dict[str, Any]:
+        """The info dict of the batch ``info`` array (``N_INFO`` rows, one env per column)."""
         out: dict[str, Any] = {}
-        for key, col in _INFO_COLUMNS:
-            out[key] = info[:, col]
+        for key, row in _INFO_ROWS:
+            out[key] = info[row] if isinstance(row, int) else info[row].T
             out["_" + key] = self._mask
         return out
 
     @staticmethod
-    def _info_row(row: NDArray[np.float64], info: Mapping[str, Any]) -> None:
-        for key, col in _INFO_COLUMNS:
-            row[col] = info[key]
+    def _info_row(column: NDArray[np.float64], info: Mapping[str, Any]) -> None:
+        for key, row in _INFO_ROWS:
+            column[row] = info[key]
 
     def reset(
         self,
@@ -391,10 +402,10 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         per_env = self._split_options(options)
         super().reset(seed=seed if isinstance(seed, int) else None)
         obs = np.empty((self.num_envs, self._obs_dim), dtype=np.float32)
-        info = np.empty((self.num_envs, N_INFO))
+        info = np.empty((N_INFO, self.num_envs))
         for k in range(self.num_envs):
             obs[k], sub_info = self._reset_one(k, seeds[k], per_env[k])
-            self._info_row(info[k], sub_info)
+            self._info_row(info[:, k], sub_info)
         self._prev_done[:] = False
         self._active[:] = True
         self._n_done = 0
@@ -453,11 +464,12 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         rew = np.empty(n)
         term = np.empty(n, dtype=np.bool_)
         trunc = np.empty(n, dtype=np.bool_)
-        info = np.empty((n, N_INFO))
+        info = np.empty((N_INFO, n))
+        self._inputs[0] = a[:, 0]
         self._n_done, self._n_refill = self._kernel(
-            self._active, a, self._c, self._sc, self._x, self._ext, self._current, self._steps,
-            self._noise, self._noise_index, self._out, self._held, self._delay, self._times,
-            self._values, self._n_points, self._wave, self._h, self._n_sub, self.control_dt,
+            self._active, self._inputs, self._c, self._decay, self._sc, self._x, self._ext, self._current,
+            self._steps, self._noise, self._noise_index, self._out, self._held, self._delay,
+            self._times, self._values, self._n_points, self._wave, self._h, self._n_sub, self.control_dt,
             self._max_steps, self._cfg, self._last, obs, rew, term, trunc, info,
         )
         if resets is not None:

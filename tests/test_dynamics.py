@@ -19,7 +19,6 @@ from scipy.integrate import solve_ivp
 from rip_env.dynamics import (
     accelerations,
     advance,
-    advance_batch,
     drive_acceleration,
     energy,
     forward_dynamics,
@@ -321,29 +320,6 @@ def test_drive_acceleration_reverses_a_moving_extension() -> None:
 
 
 # --------------------------------------------------------------------------- compiled paths
-
-
-def test_advance_batch_equals_advance_per_plant() -> None:
-    rng = np.random.default_rng(3)
-    n = 6
-    plants = [
-        PlantParams().replace(extension_mass=rng.uniform(0.1, 0.3), current_time_constant=t)
-        for t in rng.choice([0.0, 0.01], size=n)
-    ]
-    cs = np.stack([kernel_coefficients(p) for p in plants])
-    xs = np.column_stack([np.zeros(n), rng.uniform(-1, 1, n), rng.uniform(-0.5, 0.5, n), rng.uniform(-1, 1, n)])
-    exts = np.column_stack([rng.uniform(0, 0.6, n), np.zeros(n), np.zeros(n)])
-    cur = rng.uniform(-1, 1, n)
-    cmd = rng.uniform(-12, 12, n)
-    tgt = rng.uniform(0, 0.6, n)
-    xb, eb, ib = xs.copy(), exts.copy(), cur.copy()
-    advance_batch(cs, xb, eb, ib, cmd, tgt, H, 40)
-    for k in range(n):
-        x, e = xs[k].copy(), exts[k].copy()
-        i_end = advance(cs[k], x, e, cur[k], cmd[k], tgt[k], H, 40)
-        np.testing.assert_array_equal(xb[k], x)
-        np.testing.assert_array_equal(eb[k], e)
-        assert ib[k] == i_end
 
 
 def test_compiled_kernels_equal_python_reference() -> None:

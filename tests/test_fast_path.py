@@ -169,14 +169,19 @@ def test_first_nonfinite() -> None:
 def test_cached_entry_points_are_keyed_by_the_sources_they_compile_in(tmp_path: Path) -> None:
     # numba's cache watches only a kernel's own file; the entry points carry a stamp of the
     # other modules in their closure, which numba hashes into the cache key.
-    from rip_env import core, dynamics, extension, params, sensors, task
+    from rip_env import core, dynamics, extension, params, sensors, simd, task, trig
     from rip_env.jitcache import source_stamp
 
-    stamp = source_stamp(dynamics, extension, params, sensors, task)
+    stamp = source_stamp(dynamics, extension, params, sensors, simd, task, trig)
     for kernel in (core.sim_step, core.batch_step, core.batch_step_parallel, core.batch_reset):
         assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [stamp]
-    for kernel in (task.evaluate, task.write_observation):
-        assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [source_stamp(sensors)]
+    for kernel in (task.evaluate, task.write_observation, sensors.measure):
+        assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [source_stamp(trig)]
+    for kernel in (dynamics.accelerations, dynamics.energy, dynamics.rk4_step,
+                   dynamics.drive_acceleration, dynamics.advance):
+        assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [
+            source_stamp(params, trig)
+        ]
 
     mod = tmp_path / "m.py"
     mod.write_text("x = 1\n")
@@ -190,33 +195,40 @@ def test_cached_entry_points_are_keyed_by_the_sources_they_compile_in(tmp_path: 
     assert before is not None and source_stamp(m) != before
 
 
-def test_advance_rows_equals_advance_per_plant() -> None:
-    # The vector env's stage-by-stage plant update against the single env's advance, plant by
-    # plant: random states, commands beyond saturation, targets past both ends of the stroke
-    # (the drive clamps), two substeps, and inactive plants that must stay untouched.
-    from rip_env.dynamics import advance_rows
+def test_advance_columns_equals_advance_per_plant() -> None:
+    # The vector env's plant update (one plant per column, compiled as in the batch step:
+    # noalias, so that it vectorizes) against the single env's advance, plant by plant: random
+    # states and plants (τ_i = 0 and > 0), commands beyond saturation, targets past both ends
+    # of the stroke (the drive clamps), two substeps, on a range lo:hi that leaves the other
+    # columns untouched.
+    import numba
+
+    from rip_env.dynamics import advance_columns, current_decay
+    from rip_env.simd import NoAliasCompiler
+
+    @numba.njit(error_model="numpy", pipeline_class=NoAliasCompiler)
+    def columns(c, x, ext, current, u, target, decay, h, n_sub, lo, hi):  # type: ignore[no-untyped-def]
+        advance_columns(c, x, ext, current, u, target, decay, h, n_sub, lo, hi)
 
     rng = np.random.default_rng(5)
-    n, lo, hi = 9, 2, 8
-    params = PlantParams(current_time_constant=2e-3)
-    c = np.tile(kernel_coefficients(params), (n, 1))
-    x = rng.uniform(-1.0, 1.0, size=(n, 4))
-    ext = np.column_stack(
-        [rng.uniform(0.0, params.stroke, n), rng.uniform(-0.5, 0.5, n), np.zeros(n)]
-    )
+    n, lo, hi, h = 23, 2, 21, 5e-4
+    plants = [PlantParams(current_time_constant=t, extension_mass=rng.uniform(0.1, 0.3))
+              for t in rng.choice([0.0, 2e-3], size=n)]
+    c = np.stack([kernel_coefficients(p) for p in plants], axis=1)
+    decay = np.array([current_decay(p.current_time_constant, h) for p in plants]).T.copy()
+    x = rng.uniform(-1.0, 1.0, size=(4, n))
+    ext = np.vstack([rng.uniform(0.0, 0.6, n), rng.uniform(-0.5, 0.5, n), np.zeros(n)])
     current = rng.uniform(-2.0, 2.0, n)
-    active = rng.uniform(size=n) < 0.7
     x_ref, ext_ref, cur_ref = x.copy(), ext.copy(), current.copy()
     for _ in range(40):
         u = rng.uniform(-15.0, 15.0, hi - lo)
-        target = rng.uniform(-0.2, params.stroke + 0.2, hi - lo)
-        advance_rows(c, x, ext, current, u, target, 5e-4, 2, lo, hi, active)
+        target = rng.uniform(-0.2, 0.8, hi - lo)
+        columns(c, x, ext, current, u, target, decay, h, 2, lo, hi)
         for k in range(lo, hi):
-            if active[k]:
-                cur_ref[k] = advance(
-                    c[k], x_ref[k], ext_ref[k], cur_ref[k], u[k - lo], target[k - lo], 5e-4, 2
-                )
+            xk, ek = x_ref[:, k].copy(), ext_ref[:, k].copy()
+            cur_ref[k] = advance(c[:, k].copy(), xk, ek, cur_ref[k], u[k - lo], target[k - lo], h, 2)
+            x_ref[:, k], ext_ref[:, k] = xk, ek
     np.testing.assert_array_equal(x, x_ref)
     np.testing.assert_array_equal(ext, ext_ref)
     np.testing.assert_array_equal(current, cur_ref)
-    assert not np.array_equal(x[lo:hi][active[lo:hi]], x[lo:hi][active[lo:hi]] * 0)
+    assert not np.array_equal(x[:, lo:hi], x[:, lo:hi] * 0)
