@@ -13,7 +13,7 @@ that autoreset (``reset_columns``). Fusing them into one compiled call per step 
 the simulator fast: the Python overhead of a call is paid once per step, not once per kernel.
 
 The batch arrays hold one env per column (structure of arrays), and the loops over envs are
-free of C library calls (``rip_env.trig``) and exception branches (error_model "numpy"), so
+free of C library calls (``rip_env.vecmath``) and exception branches (error_model "numpy"), so
 LLVM compiles them to SIMD code (``rip_env.simd``): several envs per instruction, each lane
 computing exactly what the scalar code computes for one env.
 
@@ -33,12 +33,13 @@ array               shape       content
 ==================  ==========  ================================================================
 ``c``               (16, N)     plant coefficients (``rip_env.params.kernel_coefficients``)
 ``decay``           (2, N)      ``rip_env.dynamics.current_decay(τ_i, h)`` of each plant
-``sc``              (6, N)      sensor coefficients (``rip_env.sensors.sensor_coefficients``)
+``sc``              (9, N)      sensor coefficients (``rip_env.sensors.sensor_coefficients``)
 ``x``               (4, N)      true state [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s]
 ``ext``             (3, N)      true extension [d m, ḋ m/s, d̈ m/s²]
 ``current``         (N,)        true motor current [A]
 ``steps``           (N,) int64  control periods since reset
-``noise``           (N, B)      standard-normal draws of each env's generator, used in order
+``noise``           (N, B)      uniform draws u ∈ [0, 1) of each env's generator, used in order
+                                (the noise ν = Φ⁻¹(u): ``rip_env.sensors.normal_quantile``)
 ``noise_index``     (N,) int64  next unused column of ``noise``
 ``out``, ``held``   (4, N)      newest and previous sensor sample [θ1, θ2, i, d]
 ``delay``           (N,) bool   report ``held`` (one sample late) instead of ``out``
@@ -46,7 +47,8 @@ array               shape       content
 ``values``                      ``n_points[k]`` columns used
 ``n_points``        (N,) int64  breakpoints of each profile
 ``wave``            (N, 3)      profile sinusoid [amplitude m, period s, phase rad]
-``cfg``             (8, N)      task configuration (``rip_env.task.task_config``)
+``cfg``             (8,)        task configuration (``rip_env.task.task_config``), shared: a
+                                vector env's envs differ in plant, sensors and profile only
 ``last``            (4, N)      the last reported measurement [θ1, θ2, i, d]
 ``obs``             (N, D)      observations, float32, the single env's layout
 ``info``            (15, N)     info rows (``N_INFO``)
@@ -61,14 +63,14 @@ from numpy.typing import NDArray
 
 from typing import Any
 
-from rip_env import dynamics, extension, params, sensors, simd, task, trig
+from rip_env import dynamics, extension, params, sensors, simd, task, vecmath
 from rip_env.dynamics import Coefficients, advance, advance_columns, coefficients, coefficients_at
 from rip_env.extension import profile_value
 from rip_env.jitcache import source_stamp
 from rip_env.params import K_IMAX, K_S1, K_S4, K_S5, K_S6, K_S20, K_S21, K_S22, K_S30, K_S31
 from rip_env.simd import NoAliasCompiler
-from rip_env.sensors import sample, sensor_tuple, sensor_tuple_at
-from rip_env.task import T_STATE_OBS, observation, rates, reward, task_tuple, task_tuple_at, terminated
+from rip_env.sensors import normal_quantile, sample, sensor_tuple, sensor_tuple_at
+from rip_env.task import T_STATE_OBS, observation, rates, reward, task_tuple, terminated
 
 # The small kernels of the batch loop are inlined into it at numba's IR level: a call that
 # passes array views costs more than these kernels' work (refcounts, exploded structures),
@@ -98,13 +100,13 @@ def sense(
     """Sample the sensors of one plant and return what reaches the host.
 
     Measures the true state x = [θ1, θ̇1, θ2, θ̇2], current [A] and extension ext[0] [m]
-    with the standard-normal draw ``noise[noise_index]`` into ``out`` = [θ1, θ2, i, d]
+    with the noise Φ⁻¹(``noise[noise_index]``) into ``out`` = [θ1, θ2, i, d]
     (``rip_env.sensors.sample``); with ``delay`` the previous sample is moved to ``held``
     first and reported instead. Returns the reported (θ1 rad, θ2 rad, i A, d m).
     """
     h0, h1, h2, h3 = out[0], out[1], out[2], out[3]
     out[0], out[1], out[2], out[3] = sample(
-        sensor_tuple(sc), x[0], x[2], current, ext[0], noise[noise_index]
+        sensor_tuple(sc), x[0], x[2], current, ext[0], normal_quantile(noise[noise_index])
     )
     if delay:
         held[0], held[1], held[2], held[3] = h0, h1, h2, h3
@@ -162,7 +164,7 @@ def write_info(
 @_jit_inline
 def step_block(
     b: int,
-    active: NDArray[np.bool_],
+    resetting: NDArray[np.bool_],
     inputs: NDArray[np.float64],
     c: NDArray[np.float64],
     decay: NDArray[np.float64],
@@ -202,32 +204,35 @@ def step_block(
     length), the plants (``advance_columns``) and the sensors and task, the last two as SIMD
     loops.
 
-    Every env of the block is computed, whether ``active`` or not: an inactive env resets
-    right after this step, which overwrites every row written here. ``active`` only selects
-    the envs counted in the result. Writes obs[k], rew[k], term[k], trunc[k]
-    (``steps >= max_steps``; never when ``max_steps <= 0``) and info[:, k]. Returns (active
-    envs done, active envs whose noise block is used up).
+    Every env of the block is computed, including those with ``resetting[k]`` (done at the
+    previous step): these reset right after this step, which overwrites every row written
+    here except their reward 0 and terminated = truncated = False (Gymnasium's next-step
+    autoreset). Writes obs[k], rew[k], term[k], trunc[k] (``steps >= max_steps``; never when
+    ``max_steps <= 0``), info[:, k] and resetting[k] for the next step (terminated or
+    truncated now). Returns (envs done now, envs not resetting whose noise block is used up).
     """
     # Block index rather than (lo, hi): a call with more than 30 arguments compiles to
     # CALL_FUNCTION_EX, which numba cannot inline.
     lo = max(b * BLOCK, 0)  # >= 0, and loops from 0: see rip_env.dynamics.advance_columns
     hi = min(lo + BLOCK, current.shape[0])
     m = hi - lo
+    t = task_tuple(cfg)
     u = inputs[0, lo:hi]
     tg = inputs[1, lo:hi]
     nz = inputs[2, lo:hi]
     last_noise = noise.shape[1] - 1
-    # Scalar pass: the extension targets (profiles differ in length) and each env's next
-    # noise draw (an indexed load, which would keep the sensor loop from vectorizing). An
-    # inactive env may have used up its noise block: its index is clamped into the array.
+    # Each env's next uniform noise draw (an indexed load, kept out of the sensor loop), and
+    # the extension target of a constant profile (profile_value returns values[0] for every
+    # t >= 0). A resetting env may have used up its noise block: its index is clamped.
     for j in range(m):
         k = lo + j
         nz[j] = noise[k, min(noise_index[k], last_noise)]
+        tg[j] = values[k, 0]
+    # Scalar pass for the other profiles (they differ in length).
+    for j in range(m):
+        k = lo + j
         n = n_points[k]
-        if n == 1 and wave[k, 0] == 0.0:
-            # A constant profile: profile_value returns values[0] for every t >= 0.
-            tg[j] = values[k, 0]
-        else:
+        if n > 1 or wave[k, 0] != 0.0:
             tg[j] = profile_value(
                 times[k, :n], values[k, :n], wave[k, 0], wave[k, 1], wave[k, 2],
                 steps[k] * control_dt,
@@ -244,7 +249,8 @@ def step_block(
         # held, so that what is reported is held if delayed, else out).
         h0, h1, h2, h3 = out[0, k], out[1, k], out[2, k], out[3, k]
         m0, m1, m2, m3 = sample(
-            sensor_tuple_at(sc, k), x[0, k], x[2, k], current[k], ext[0, k], nz[j]
+            sensor_tuple_at(sc, k), x[0, k], x[2, k], current[k], ext[0, k],
+            normal_quantile(nz[j]),
         )
         out[0, k], out[1, k], out[2, k], out[3, k] = m0, m1, m2, m3
         dl = delay[k]
@@ -256,10 +262,10 @@ def step_block(
         r1 = h1 if dl else m1
         noise_index[k] += 1
         steps[k] += 1
-        t = task_tuple_at(cfg, k)
-        done = terminated(t, r0, r1)
-        tr = (max_steps > 0) & (steps[k] >= max_steps)
-        rew[k] = reward(t, r0, r1, uk)
+        keep = not resetting[k]
+        done = terminated(t, r0, r1) & keep
+        tr = (max_steps > 0) & (steps[k] >= max_steps) & keep
+        rew[k] = reward(t, r0, r1, uk) if keep else 0.0
         term[k] = done
         trunc[k] = tr
         # The info column (N_INFO rows), written here rather than by a helper: an inlined
@@ -272,13 +278,14 @@ def step_block(
         info[9, k] = ext[1, k]
         info[10, k], info[11, k], info[12, k], info[13, k] = x[0, k], x[1, k], x[2, k], x[3, k]
         info[14, k] = current[k]
-        n_done += active[k] & (done | tr)
-        n_refill += active[k] & (noise_index[k] == noise.shape[1])
+        resetting[k] = done | tr
+        n_done += done | tr
+        n_refill += keep & (noise_index[k] == noise.shape[1])
     # The observations (rates against the last reported measurement, which is then
     # replaced), one loop per layout: with the row length a constant, the stores of an env's
     # row form one group that LLVM vectorizes (``obs`` is C-contiguous).
     flat = obs.reshape(-1)
-    if cfg[T_STATE_OBS, lo] != 0.0:
+    if cfg[T_STATE_OBS] != 0.0:
         for j in range(m):
             k = lo + j
             dl = delay[k]
@@ -286,7 +293,7 @@ def step_block(
             r1 = held[1, k] if dl else out[1, k]
             r2 = held[2, k] if dl else out[2, k]
             r3 = held[3, k] if dl else out[3, k]
-            rate1, rate2 = rates(task_tuple_at(cfg, k), last[0, k], last[1, k], r0, r1)
+            rate1, rate2 = rates(t, last[0, k], last[1, k], r0, r1)
             flat[6 * k], flat[6 * k + 1], flat[6 * k + 2] = r0, rate1, r1
             flat[6 * k + 3], flat[6 * k + 4], flat[6 * k + 5] = rate2, r3, r2
             last[0, k], last[1, k], last[2, k], last[3, k] = r0, r1, r2, r3
@@ -314,7 +321,6 @@ def reset_columns(
     decay0: NDArray[np.float64],
     sc0: NDArray[np.float64],
     delay0: NDArray[np.bool_],
-    cfg0: NDArray[np.float64],
     times0: NDArray[np.float64],
     values0: NDArray[np.float64],
     n_points0: NDArray[np.int64],
@@ -349,12 +355,11 @@ def reset_columns(
     ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u for the
     standard uniforms u its generator draws) or, with ``x_width < 0``, ``x_fixed`` (the
     hanging task); the extension starts at rest at target0[k]; the current and the step count
-    are 0; ``noise[k]`` must already hold the reset's fresh block of standard normals. Then
+    are 0; ``noise[k]`` must already hold the reset's fresh block of uniforms. Then
     the first measurement (noise[k, 0], no delay yet: the single backend's reset) gives
     last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
     """
     ob = np.empty(obs.shape[1], dtype=np.float32)
-    cf = np.empty(cfg.shape[0])
     for j in range(ks.shape[0]):
         k = ks[j]
         for i in range(c.shape[0]):
@@ -362,9 +367,6 @@ def reset_columns(
         decay[0, k], decay[1, k] = decay0[0, k], decay0[1, k]
         for i in range(sc.shape[0]):
             sc[i, k] = sc0[i, k]
-        for i in range(cfg.shape[0]):
-            cfg[i, k] = cfg0[i, k]
-            cf[i] = cfg0[i, k]
         delay[k] = delay0[k]
         m = n_points0[k]
         for i in range(m):
@@ -379,12 +381,14 @@ def reset_columns(
         ext[0, k], ext[1, k], ext[2, k] = d, 0.0, 0.0
         current[k] = 0.0
         steps[k] = 0
-        m0, m1, m2, m3 = sample(sensor_tuple_at(sc, k), x[0, k], x[2, k], 0.0, d, noise[k, 0])
+        m0, m1, m2, m3 = sample(
+            sensor_tuple_at(sc, k), x[0, k], x[2, k], 0.0, d, normal_quantile(noise[k, 0])
+        )
         noise_index[k] = 1
         out[0, k], out[1, k], out[2, k], out[3, k] = m0, m1, m2, m3
         held[0, k], held[1, k], held[2, k], held[3, k] = m0, m1, m2, m3
         last[0, k], last[1, k], last[2, k], last[3, k] = m0, m1, m2, m3
-        observation(cf, m0, 0.0, m1, 0.0, m2, m3, ob)
+        observation(cfg, m0, 0.0, m1, 0.0, m2, m3, ob)
         for i in range(ob.shape[0]):
             obs[k, i] = ob[i]
         write_info(
@@ -429,7 +433,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
 
     @numba.njit(cache=True, nogil=True, error_model="numpy", pipeline_class=NoAliasCompiler)
     def batch_step(
-        active: NDArray[np.bool_],
+        resetting: NDArray[np.bool_],
         inputs: NDArray[np.float64],
         c: NDArray[np.float64],
         decay: NDArray[np.float64],
@@ -462,15 +466,19 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         """``step_block`` over all N envs, block after block (``inputs`` (3, N): row 0 the
         commands [A]; rows 1 and 2 are written: the extension targets and noise draws).
 
-        Returns (active envs done, active envs whose noise block is used up).
+        Returns (envs done, envs not resetting whose noise block is used up), or, before
+        anything changes, (-1 - k, 0) if the command of env k is not finite.
         """
         stamp  # noqa: B018  (part of numba's cache key)
         n = current.shape[0]
+        bad = first_nonfinite(inputs[0:1])
+        if bad >= 0:
+            return -1 - bad, 0
         n_done = 0
         n_refill = 0
         for b in range((n + BLOCK - 1) // BLOCK):
             done, refill = step_block(
-                b, active, inputs, c, decay, sc, x, ext, current, steps,
+                b, resetting, inputs, c, decay, sc, x, ext, current, steps,
                 noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
@@ -482,7 +490,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         cache=True, nogil=True, error_model="numpy", parallel=True, pipeline_class=NoAliasCompiler
     )
     def batch_step_parallel(
-        active: NDArray[np.bool_],
+        resetting: NDArray[np.bool_],
         inputs: NDArray[np.float64],
         c: NDArray[np.float64],
         decay: NDArray[np.float64],
@@ -519,11 +527,14 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         """
         stamp  # noqa: B018  (part of numba's cache key)
         n = current.shape[0]
+        bad = first_nonfinite(inputs[0:1])
+        if bad >= 0:
+            return -1 - bad, 0
         n_done = 0
         n_refill = 0
         for b in numba.prange((n + BLOCK - 1) // BLOCK):
             done, refill = step_block(
-                b, active, inputs, c, decay, sc, x, ext, current, steps,
+                b, resetting, inputs, c, decay, sc, x, ext, current, steps,
                 noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
@@ -542,8 +553,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         decay0: NDArray[np.float64],
         sc0: NDArray[np.float64],
         delay0: NDArray[np.bool_],
-        cfg0: NDArray[np.float64],
-        times0: NDArray[np.float64],
+            times0: NDArray[np.float64],
         values0: NDArray[np.float64],
         n_points0: NDArray[np.int64],
         wave0: NDArray[np.float64],
@@ -572,7 +582,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         """``reset_columns``, called from Python (the vector env's autoresets)."""
         stamp  # noqa: B018  (part of numba's cache key)
         reset_columns(
-            ks, draws, x_low, x_width, x_fixed, c0, decay0, sc0, delay0, cfg0, times0, values0,
+            ks, draws, x_low, x_width, x_fixed, c0, decay0, sc0, delay0, times0, values0,
             n_points0, wave0, target0, c, decay, sc, x, ext, current, steps, noise, noise_index,
             out, held, delay, times, values, n_points, wave, cfg, last, obs, info,
         )
@@ -581,5 +591,5 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
 
 
 sim_step, batch_step, batch_step_parallel, batch_reset = _entry_points(
-    source_stamp(dynamics, extension, params, sensors, simd, task, trig)
+    source_stamp(dynamics, extension, params, sensors, simd, task, vecmath)
 )

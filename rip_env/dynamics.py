@@ -31,7 +31,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from rip_env import params, trig
+from rip_env import params, vecmath
 from rip_env.jitcache import source_stamp
 from rip_env.params import (
     K_AMAX,
@@ -53,7 +53,7 @@ from rip_env.params import (
     PlantParams,
     kernel_coefficients,
 )
-from rip_env.trig import sincos
+from rip_env.vecmath import sincos
 
 # error_model="numpy": a division by zero gives inf/NaN instead of raising, which keeps the
 # loops over envs free of exception branches, so that LLVM can vectorize them.
@@ -212,11 +212,13 @@ def drive(p: Coefficients, d: float, v: float, target: float, h: float) -> float
     e = tgt - (d + 0.5 * v * h)
     half = 0.5 * amax * h
     v_des = math.sqrt(half * half + 2.0 * amax * abs(e)) - half
-    v_lin = abs(e) / (2.0 * h)
+    # Reciprocals of the step rather than divisions: the same for every env of a vector env,
+    # so computed once per loop, which leaves the plant loop four divisions per RK4 step.
+    v_lin = abs(e) * (0.5 / h)
     v_des = v_lin if v_lin < v_des else v_des
     v_des = vmax if v_des > vmax else v_des
     v_des = -v_des if e < 0.0 else v_des
-    acc = (v_des - v) / h
+    acc = (v_des - v) * (1.0 / h)
     acc = amax if acc > amax else acc
     acc = -amax if acc < -amax else acc
     return acc
@@ -270,7 +272,7 @@ def advance_columns(
     (2, N) holds each plant's ``current_decay(τ_i, h)``; i_cmd [A] (saturated here) and
     d_target [m] are indexed by k - lo (length hi - lo). Each plant gets exactly the
     operations of ``advance``, hence bit-identical results: SIMD lanes compute IEEE operations
-    as the scalar unit does, and no C library call (``rip_env.trig``) or exception branch
+    as the scalar unit does, and no C library call (``rip_env.vecmath``) or exception branch
     (error_model "numpy") breaks the loop. Inlined into the vector env's step
     (``rip_env.core``).
     """
@@ -389,7 +391,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any, Any]:
 
 
 accelerations, energy, rk4_step, drive_acceleration, advance = _entry_points(
-    source_stamp(params, trig)
+    source_stamp(params, vecmath)
 )
 
 

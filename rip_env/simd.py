@@ -5,7 +5,7 @@ inlined) loop over envs through some twenty arrays, one env per column. LLVM vec
 loop (several envs per instruction, each lane computing exactly what the scalar code computes)
 only when
 
-- the loop body makes no calls: no C library functions (``rip_env.trig`` replaces sin, cos
+- the loop body makes no calls: no C library functions (``rip_env.vecmath`` replaces sin, cos
   and the float modulo), no exception branches (error_model "numpy": a division by zero gives
   inf or NaN), no reference counting of arrays passed to helpers that write into them;
 - every address is an affine function of the loop counter: loops run from 0 with a
@@ -16,14 +16,32 @@ only when
   which marks every pointer argument ``noalias``: a promise, kept by the vector env, that the
   arrays it passes are distinct allocations.
 
+``compile_wide`` compiles a kernel with LLVM told to use 8 lanes per vector (512-bit AVX-512
+registers on CPUs that have them, two 256-bit ones on AVX2 CPUs): LLVM's cost model otherwise
+picks 4 lanes on AVX-512 CPUs, and the batch step is compute-bound (the plant loop takes about
+20 % less time at 8 lanes). The setting is process-wide, so it is set only while the kernel
+compiles and reset right after.
+
 tests/test_simd.py checks that the compiled batch step contains vector instructions.
 """
 
 from __future__ import annotations
 
+import os
+import sys
+import tempfile
+import threading
 from typing import Any
 
+import llvmlite.binding as llvm
+import numba
 from numba.core.compiler import Compiler
+from numba.core.dispatcher import Dispatcher
+
+LANES = 8
+"""Vector lanes (float64 values per instruction) ``compile_wide`` asks LLVM for."""
+
+_compile_lock = threading.Lock()
 
 
 class NoAliasCompiler(Compiler):
@@ -37,3 +55,32 @@ class NoAliasCompiler(Compiler):
     def define_pipelines(self) -> list[Any]:
         self.state.flags.noalias = True
         return super().define_pipelines()  # type: ignore[no-any-return]
+
+
+def compile_wide(kernel: Any, args: tuple[Any, ...]) -> None:
+    """Compile ``kernel`` (a numba dispatcher) for the types of ``args`` with ``LANES`` lanes
+    per vector, or load it from numba's cache (where it was compiled so before).
+
+    With a forced width LLVM prints a remark to the process's stderr for every loop it cannot
+    vectorize (scalar loops such as the profile search); those lines are dropped, anything
+    else written to stderr meanwhile is passed on.
+    """
+    if not isinstance(kernel, Dispatcher):  # NUMBA_DISABLE_JIT=1: plain Python
+        return
+    signature = tuple(numba.typeof(a) for a in args)
+    with _compile_lock, tempfile.TemporaryFile() as captured:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(captured.fileno(), 2)
+        llvm.set_option("", f"--force-vector-width={LANES}")
+        try:
+            kernel.compile(signature)
+        finally:
+            llvm.set_option("", "--force-vector-width=0")
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+            captured.seek(0)
+            for line in captured.read().decode(errors="replace").splitlines(keepends=True):
+                if not (line.startswith("remark: ") and "vectoriz" in line):
+                    sys.stderr.write(line)

@@ -33,8 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rip_env.jitcache import source_stamp
-from rip_env import trig
-from rip_env.trig import wrap_angle
+from rip_env import vecmath
+from rip_env.vecmath import wrap_angle
 
 T_DT, T_W1, T_W2, T_WI, T_THETA2_LIMIT, T_ARM_TRAVEL, T_BALANCE, T_STATE_OBS = range(8)
 N_TASK_COEFFS = 8
@@ -209,4 +209,4 @@ def _entry_points(stamp: str) -> tuple[Any, Any]:
     return evaluate, write_observation
 
 
-evaluate, write_observation = _entry_points(source_stamp(trig))
+evaluate, write_observation = _entry_points(source_stamp(vecmath))

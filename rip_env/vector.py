@@ -49,14 +49,14 @@ from numpy.typing import NDArray
 from rip_env import MAX_EPISODE_STEPS
 from rip_env.backends.base import Measurement
 from rip_env.backends.sim import NOISE_BLOCK, SimBackend
-from rip_env.core import N_INFO, batch_reset, batch_step, batch_step_parallel, first_nonfinite
+from rip_env.core import N_INFO, batch_reset, batch_step, batch_step_parallel
 from rip_env.env import RotaryPendulumExtensibleEnv
 from rip_env.extension import parse_extension
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.dynamics import current_decay
 from rip_env.params import K_TAU_I, PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import sensor_coefficients
-from rip_env.task import N_TASK_COEFFS
+from rip_env.simd import compile_wide
 
 _PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
 
@@ -189,11 +189,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._n_points = np.ones(n, dtype=np.int64)
         self._wave = np.zeros((n, 3))
         self._wave[:, 1] = 1.0
-        self._cfg = np.zeros((N_TASK_COEFFS, n))
         self._last = np.zeros((4, n))
         # Each env's generator, taken from its single env at every reset.
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._active = np.ones(n, dtype=np.bool_)
         self._prev_done = np.zeros(n, dtype=np.bool_)
         self._n_done = 0
         self._n_refill = 0
@@ -204,6 +202,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._mask.flags.writeable = False
         self.parallel = parallel
         self._kernel = batch_step_parallel if parallel else batch_step
+        self._compiled = False  # compiled (or loaded) with rip_env.simd.compile_wide
         self._default_episodes()
 
     def _default_episodes(self) -> None:
@@ -225,7 +224,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         ).T.copy()
         self._sc0 = np.stack([sensor_coefficients(env.sensor_params) for env in self._envs], axis=1)
         self._delay0 = np.array([bool(env.sensor_params.delay_samples) for env in self._envs])
-        self._cfg0 = np.stack([env._task().copy() for env in self._envs], axis=1)
+        # One task configuration for all envs: they share the constructor's task arguments.
+        self._cfg = self._envs[0]._task().copy()
         profiles = []
         fast = np.zeros(n, dtype=np.bool_)
         for k, env in enumerate(self._envs):
@@ -272,10 +272,10 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
                 # The single env's reset draws: initial state, then the first noise block.
                 if draw:
                     rng.random(out=self._draws[j])
-                rng.standard_normal(out=self._noise[k])
+                rng.random(out=self._noise[k])
             batch_reset(
                 fast.astype(np.int64), self._draws, self._x_low, self._x_width, self._x_fixed,
-                self._c0, self._decay0, self._sc0, self._delay0, self._cfg0, self._times0,
+                self._c0, self._decay0, self._sc0, self._delay0, self._times0,
                 self._values0, self._n_points0, self._wave0, self._target0, self._c,
                 self._decay, self._sc, self._x,
                 self._ext, self._current, self._steps, self._noise, self._noise_index,
@@ -373,7 +373,6 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._values[k, :m] = profile.values
         self._n_points[k] = m
         self._wave[k] = (profile.amplitude, profile.period, profile.phase)
-        self._cfg[:, k] = env._task()
         last = cast(Measurement, env._last)
         self._last[:, k] = (last.theta1, last.theta2, last.current, last.extension)
         return obs, info
@@ -407,14 +406,15 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             obs[k], sub_info = self._reset_one(k, seeds[k], per_env[k])
             self._info_row(info[:, k], sub_info)
         self._prev_done[:] = False
-        self._active[:] = True
         self._n_done = 0
         self._n_refill = 0
         self._needs_reset = False
         return obs, self._info_dict(info)
 
     # ------------------------------------------------------------------ step
-    def _actions(self, actions: Any) -> NDArray[np.float64]:
+    def _actions(self, actions: Any) -> None:
+        """Check the shape and type of ``actions`` and copy them into the kernel's command row
+        (their finiteness is checked by the kernel, before it changes anything)."""
         n = self.num_envs
         if type(actions) is np.ndarray and actions.dtype.kind == "f":
             a = actions
@@ -431,13 +431,15 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
                 )
         if a.shape != (n, 1):
             raise InvalidActionError(f"actions: expected shape ({n}, 1), found shape {a.shape}")
-        a = np.ascontiguousarray(a, dtype=np.float64)
-        bad = first_nonfinite(a)
-        if bad >= 0:
+        np.copyto(self._inputs[0], a[:, 0])
+
+    def _check_finite(self) -> None:
+        """Raise ``InvalidActionError`` for the first non-finite command of this step."""
+        bad = np.flatnonzero(~np.isfinite(self._inputs[0]))
+        if bad.shape[0]:
             raise InvalidActionError(
-                f"actions[{bad}]: expected a finite current [A], found {a[bad, 0]!r}"
+                f"actions[{bad[0]}]: expected a finite current [A], found {self._inputs[0, bad[0]]!r}"
             )
-        return a
 
     def step(
         self, actions: NDArray[np.float32]
@@ -450,38 +452,39 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         """
         if self._needs_reset:
             raise gym.error.ResetNeeded("call reset() before step()")
-        a = self._actions(actions)
+        self._actions(actions)
         n = self.num_envs
+        # Envs done at the previous step reset after this one (self._prev_done, which the
+        # kernel then overwrites with this step's terminations and truncations).
         resets = np.flatnonzero(self._prev_done) if self._n_done else None
-        if resets is not None:
-            self._active[resets] = False
         if self._n_refill:
-            for k in np.flatnonzero(self._active & (self._noise_index == NOISE_BLOCK)).tolist():
-                rng = cast(np.random.Generator, self._rngs[k])
-                rng.standard_normal(out=self._noise[k])
-                self._noise_index[k] = 0
+            # Draw nothing for a step that is refused (the kernel checks the commands).
+            self._check_finite()
+            refill = np.flatnonzero(~self._prev_done & (self._noise_index == NOISE_BLOCK))
+            for k in refill.tolist():
+                cast(np.random.Generator, self._rngs[k]).random(out=self._noise[k])
+            self._noise_index[refill] = 0
         obs = np.empty((n, self._obs_dim), dtype=np.float32)
         rew = np.empty(n)
         term = np.empty(n, dtype=np.bool_)
         trunc = np.empty(n, dtype=np.bool_)
         info = np.empty((N_INFO, n))
-        self._inputs[0] = a[:, 0]
-        self._n_done, self._n_refill = self._kernel(
-            self._active, self._inputs, self._c, self._decay, self._sc, self._x, self._ext, self._current,
-            self._steps, self._noise, self._noise_index, self._out, self._held, self._delay,
-            self._times, self._values, self._n_points, self._wave, self._h, self._n_sub, self.control_dt,
-            self._max_steps, self._cfg, self._last, obs, rew, term, trunc, info,
+        args = (
+            self._prev_done, self._inputs, self._c, self._decay, self._sc, self._x, self._ext,
+            self._current, self._steps, self._noise, self._noise_index, self._out, self._held,
+            self._delay, self._times, self._values, self._n_points, self._wave, self._h,
+            self._n_sub, self.control_dt, self._max_steps, self._cfg, self._last, obs, rew, term,
+            trunc, info,
         )
+        if not self._compiled:
+            compile_wide(self._kernel, args)
+            self._compiled = True
+        n_done, n_refill = self._kernel(*args)
+        if n_done < 0:
+            self._check_finite()
+        self._n_done, self._n_refill = n_done, n_refill
         if resets is not None:
             self._autoreset(resets, obs, info)
-            rew[resets] = 0.0
-            term[resets] = False
-            trunc[resets] = False
-            self._active[resets] = True
-        if self._n_done:
-            np.logical_or(term, trunc, out=self._prev_done)
-        elif resets is not None:
-            self._prev_done[:] = False
         return obs, rew, term, trunc, self._info_dict(info)
 
     def close_extras(self, **kwargs: Any) -> None:

@@ -20,7 +20,7 @@ import pytest
 from rip_env.core import first_nonfinite, sigma_at, sim_step
 from rip_env.dynamics import advance
 from rip_env.params import PlantParams, SensorParams, kernel_coefficients, sigma
-from rip_env.sensors import measure, sensor_coefficients
+from rip_env.sensors import measure, normal_quantile, sensor_coefficients
 from rip_env.task import evaluate, reward, task_config, terminated, write_observation
 
 # Runs a single env and a vector env with realistic sensors, a moving extension and a
@@ -130,7 +130,7 @@ def test_sim_step_equals_plant_then_sensors(delay: bool) -> None:
     # What SimBackend.step did before the fusion: advance, keep the old sample, measure.
     c = kernel_coefficients(PlantParams(current_time_constant=2e-3))
     sc = sensor_coefficients(SensorParams())
-    noise = np.random.default_rng(11).standard_normal(200)
+    noise = np.random.default_rng(11).random(200)  # uniforms: the noise is Φ⁻¹(u)
     x1, e1, o1, h1 = np.array([0.1, 0.0, 0.05, 0.2]), np.zeros(3), np.zeros(4), np.zeros(4)
     x2, e2, o2, h2 = x1.copy(), e1.copy(), o1.copy(), h1.copy()
     x3, e3, o3, h3 = x1.copy(), e1.copy(), o1.copy(), h1.copy()
@@ -140,7 +140,7 @@ def test_sim_step_equals_plant_then_sensors(delay: bool) -> None:
         i1 = advance(c, x1, e1, i1, u, target, 5e-4, 2)
         if delay:
             h1[:] = o1
-        measure(sc, x1, i1, e1[0], noise[k], o1)
+        measure(sc, x1, i1, e1[0], normal_quantile(noise[k]), o1)
         want = (i1, *(h1 if delay else o1))
         got = sim_step(c, sc, x2, e2, i2, u, target, 5e-4, 2, noise, k, o2, h2, delay)
         ref = sim_step.py_func(c, sc, x3, e3, i3, u, target, 5e-4, 2, noise, k, o3, h3, delay)
@@ -169,18 +169,18 @@ def test_first_nonfinite() -> None:
 def test_cached_entry_points_are_keyed_by_the_sources_they_compile_in(tmp_path: Path) -> None:
     # numba's cache watches only a kernel's own file; the entry points carry a stamp of the
     # other modules in their closure, which numba hashes into the cache key.
-    from rip_env import core, dynamics, extension, params, sensors, simd, task, trig
+    from rip_env import core, dynamics, extension, params, sensors, simd, task, vecmath
     from rip_env.jitcache import source_stamp
 
-    stamp = source_stamp(dynamics, extension, params, sensors, simd, task, trig)
+    stamp = source_stamp(dynamics, extension, params, sensors, simd, task, vecmath)
     for kernel in (core.sim_step, core.batch_step, core.batch_step_parallel, core.batch_reset):
         assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [stamp]
     for kernel in (task.evaluate, task.write_observation, sensors.measure):
-        assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [source_stamp(trig)]
+        assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [source_stamp(vecmath)]
     for kernel in (dynamics.accelerations, dynamics.energy, dynamics.rk4_step,
                    dynamics.drive_acceleration, dynamics.advance):
         assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [
-            source_stamp(params, trig)
+            source_stamp(params, vecmath)
         ]
 
     mod = tmp_path / "m.py"

@@ -11,7 +11,10 @@ import pytest
 
 from rip_env import InvalidParameterError, SensorParams
 from rip_env.env import RotaryPendulumExtensibleEnv
-from rip_env.sensors import measure, sensor_coefficients, wrap_angle
+from scipy.special import ndtri
+from scipy.stats import kstest
+
+from rip_env.sensors import measure, normal_quantile, sensor_coefficients, wrap_angle
 
 TWO_PI = 2.0 * math.pi
 
@@ -104,6 +107,20 @@ def test_current_noise_statistics_through_the_env() -> None:
         a = np.array(samples)
         assert abs(a.mean() - offset) < 4 * std / math.sqrt(a.size)
         assert a.std() == pytest.approx(std, rel=0.06)
+        # Normal, not merely of the right moments (Kolmogorov-Smirnov against N(offset, std)).
+        assert kstest(a, "norm", args=(offset, std)).pvalue > 1e-3
+
+
+def test_normal_quantile_equals_scipy_ndtri() -> None:
+    # The noise is Φ⁻¹ of uniform draws (AS241); checked over the central region, both tail
+    # regions (r <= 5 and beyond, i.e. p below about 1.4e-11) and the smallest uniform.
+    rng = np.random.default_rng(6)
+    ps = np.concatenate([rng.random(20_000), 10.0 ** -rng.uniform(1, 16, 2000),
+                         1.0 - 10.0 ** -rng.uniform(1, 15, 2000), [0.0, 0.5, 0.075, 0.925]])
+    got = np.array([normal_quantile(float(p)) for p in ps])
+    want = ndtri(np.maximum(ps, 2.0**-54))
+    np.testing.assert_allclose(got, want, rtol=3e-15, atol=1e-16)
+    assert got[-4] == pytest.approx(-8.2924, abs=1e-4)
 
 
 def test_current_sensor_saturates_through_the_env() -> None:

@@ -3,7 +3,7 @@
 Without vectorization the step is about 4× slower and nothing else would notice: results stay
 the same. This compiles the batch kernel afresh (cached code cannot be inspected) and looks
 for packed floating-point instructions that only the vectorized loops produce: packed floor
-(``rip_env.trig.sincos`` and the encoders, in the plant and sensor loops) and packed square
+(``rip_env.vecmath.sincos`` and the encoders, in the plant and sensor loops) and packed square
 root (the extension drive, in the plant loop).
 """
 

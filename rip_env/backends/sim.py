@@ -5,8 +5,9 @@ kernel ``rip_env.dynamics.advance`` then ``rip_env.core.sense`` (sensors and del
 kernels the vector env runs for each of its envs. Without JIT (``NUMBA_DISABLE_JIT=1``) the
 results are the same, only slower.
 
-Sensor noise is drawn from the env's generator in blocks of ``NOISE_BLOCK`` standard normals
-(one block at reset, the next when a block is used up), which keeps the per-step cost low
+Sensor noise is drawn from the env's generator in blocks of ``NOISE_BLOCK`` uniforms, each
+turned into a standard normal by ``rip_env.sensors.normal_quantile`` when it is used (one block
+at reset, the next when a block is used up), which keeps the per-step cost low
 and makes the random stream of an episode depend only on the seed and the step count.
 """
 
@@ -21,7 +22,7 @@ from rip_env.backends.base import Measurement, Truth
 from rip_env.core import sim_step
 from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams, SensorParams, kernel_coefficients
-from rip_env.sensors import measure, sensor_coefficients
+from rip_env.sensors import measure, normal_quantile, sensor_coefficients
 
 NOISE_BLOCK = 256
 """Standard-normal draws taken from the generator at a time. Small, because a reset draws a
@@ -53,7 +54,7 @@ class SimState(NamedTuple):
     c: NDArray[np.float64]
     """Plant coefficients (``rip_env.params.kernel_coefficients``), shape (16,)."""
     sc: NDArray[np.float64]
-    """Sensor coefficients (``rip_env.sensors.sensor_coefficients``), shape (6,)."""
+    """Sensor coefficients (``rip_env.sensors.sensor_coefficients``), shape (9,)."""
     x: NDArray[np.float64]
     """True state [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s]."""
     ext: NDArray[np.float64]
@@ -63,7 +64,7 @@ class SimState(NamedTuple):
     steps: int
     """Control periods since reset."""
     noise: NDArray[np.float64]
-    """The current block of standard-normal draws, shape (NOISE_BLOCK,)."""
+    """The current block of uniform draws u (the noise is Φ⁻¹(u)), shape (NOISE_BLOCK,)."""
     noise_index: int
     """Next unused entry of ``noise``."""
     out: NDArray[np.float64]
@@ -129,14 +130,16 @@ class SimBackend:
         self._current = 0.0
         self._steps = 0
         self._refill()
-        measure(self._sc, self._x, self._current, self._ext[0], float(self._noise[0]), self._out)
+        measure(
+            self._sc, self._x, self._current, self._ext[0], normal_quantile(self._noise[0]), self._out
+        )
         self._k = 1
         self._prev[:] = self._out
         o = self._out
         return Measurement(0.0, float(o[0]), float(o[1]), float(o[2]), float(o[3]), 0)
 
     def _refill(self) -> None:
-        self._noise = self._rng.standard_normal(NOISE_BLOCK)
+        self._noise = self._rng.random(NOISE_BLOCK)
         self._k = 0
 
     def step(self, current_command: float, extension_target: float) -> Measurement:

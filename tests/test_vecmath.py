@@ -1,4 +1,5 @@
-"""``rip_env.trig`` against the C library: sin and cos within 2 ulp, the angle wrap to rounding.
+"""``rip_env.vecmath`` against the C library: sin and cos within 2 ulp, log within 1 ulp, the
+angle wrap to rounding.
 
 The plant kernels use these instead of ``math.sin``/``math.cos`` (so that the loops over envs
 vectorize); every physics test then checks the model through them.
@@ -12,7 +13,7 @@ import numba
 import numpy as np
 import pytest
 
-from rip_env.trig import EXACT_RANGE, sincos, wrap_angle
+from rip_env.vecmath import EXACT_RANGE, LOG_RANGE, log, sincos, wrap_angle
 
 
 @numba.njit
@@ -67,3 +68,27 @@ def test_wrap_angle_range_and_value() -> None:
         ref = (th + math.pi) % (2 * math.pi) - math.pi
         assert abs(w - ref) <= 4 * np.spacing(abs(th) + math.pi) or abs(abs(w - ref) - 2 * math.pi) < 1e-9
         assert wrap_angle.py_func(float(th)) == w
+
+
+@numba.njit
+def _log_all(xs: np.ndarray) -> np.ndarray:
+    out = np.empty_like(xs)
+    for j in range(xs.shape[0]):
+        out[j] = log(xs[j])
+    return out
+
+
+def test_log_within_one_ulp_over_its_range() -> None:
+    rng = np.random.default_rng(3)
+    low, high = LOG_RANGE
+    xs = np.concatenate([
+        rng.random(100_000),  # the uniforms the noise transform sees
+        np.exp2(rng.uniform(np.log2(low), np.log2(high), 100_000)),
+        [low, 2.0**-54, 0.5, 1.0 - 2.0**-53, 1.0, 1.0 + 2.0**-52, math.sqrt(2.0), 2.0],
+    ])
+    xs = xs[xs > 0]
+    got = _log_all(xs)
+    want = np.log(xs)
+    assert _ulps(got, want) <= 1.0
+    assert got[-4] == 0.0
+    assert log.py_func(0.3) == log(0.3)
