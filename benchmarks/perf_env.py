@@ -9,7 +9,7 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 - vector env env-steps/s at 1024 envs (``gym.make_vec(..., vectorization_mode=
   "vector_entry_point")``, one thread, and with ``parallel=True`` on numba's threads) against
   Gymnasium's ``CartPoleVectorEnv(num_envs=1024)``; both autoreset internally.
-- physics floor: ``rip_env.dynamics.advance_rows`` alone (the plant's RK4 for 1024 envs: no
+- physics floor: ``rip_env.dynamics.advance_columns`` alone (the plant's RK4 for 1024 envs: no
   sensors, task, info, autoreset or Python) against the same ``CartPoleVectorEnv``: the
   ratio the vector env could reach on one thread if everything but the physics were free.
 - cost growth: µs per vector step and env-steps/s for N = 1, 16, 256, 1024, 4096, with
@@ -181,28 +181,37 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
         ))
         env.close()
 
-    from rip_env.dynamics import advance_rows
+    import numba
+
+    from rip_env.dynamics import advance_columns, current_decay
     from rip_env.params import PlantParams, kernel_coefficients
+    from rip_env.simd import NoAliasCompiler, compile_wide
 
-    c = np.tile(kernel_coefficients(PlantParams()), (VECTOR_N, 1))
-    x = np.zeros((VECTOR_N, 4))
-    x[:, 2] = 0.01
-    ext = np.zeros((VECTOR_N, 3))
+    @numba.njit(nogil=True, error_model="numpy", pipeline_class=NoAliasCompiler)
+    def plants(c, x, ext, cur, cmd, target, decay, h, n_sub):  # type: ignore[no-untyped-def]
+        # The plant pass of the vector env's batch step, compiled as it is there.
+        advance_columns(c, x, ext, cur, cmd, target, decay, h, n_sub, 0, cur.shape[0])
+
+    p = PlantParams()
+    c = np.tile(kernel_coefficients(p)[:, None], (1, VECTOR_N))
+    decay = np.tile(np.array(current_decay(p.current_time_constant, 1e-3))[:, None], (1, VECTOR_N))
+    x = np.zeros((4, VECTOR_N))
+    x[2] = 0.01
+    ext = np.zeros((3, VECTOR_N))
     cur, cmd, target = np.zeros(VECTOR_N), np.zeros(VECTOR_N), np.zeros(VECTOR_N)
-
-    active = np.ones(VECTOR_N, dtype=np.bool_)
+    args = (c, x, ext, cur, cmd, target, decay, 1e-3, 1)
+    compile_wide(plants, args)
 
     def physics() -> float:
-        # The plant kernel the vector env's batch step runs (over all envs in one call).
-        advance_rows(c, x, ext, cur, cmd, target, 1e-3, 1, 0, VECTOR_N, active)
+        plants(*args)
         t0 = time.perf_counter()
         for _ in range(vec_steps):
-            advance_rows(c, x, ext, cur, cmd, target, 1e-3, 1, 0, VECTOR_N, active)
+            plants(*args)
         return vec_steps * VECTOR_N / (time.perf_counter() - t0)
 
     floor, cp = _median_rates(physics, cp_rate, repeats)
     rows.append(_row(
-        f"physics floor: dynamics.advance_rows alone, {VECTOR_N} envs, 1 thread", floor,
+        f"physics floor: dynamics.advance_columns alone, {VECTOR_N} envs, 1 thread", floor,
         "env-steps/s", baseline=f"CartPoleVectorEnv({VECTOR_N}), 1 thread", baseline_value=cp,
         ratio=floor / cp,
     ))

@@ -310,6 +310,25 @@ def step_block(
     return n_done, n_refill
 
 
+@_jit_inline
+def list_envs(
+    resetting: NDArray[np.bool_], noise_index: NDArray[np.int64], block: int, lists: NDArray[np.int64]
+) -> tuple[int, int]:
+    """After a batch step: write into lists[0] the envs done now (they reset at the next step)
+    and into lists[1] the other envs whose noise block (of length ``block``) is used up;
+    return the two counts. Saves the vector env a few numpy passes per step."""
+    n_done = 0
+    n_refill = 0
+    for k in range(resetting.shape[0]):
+        if resetting[k]:
+            lists[0, n_done] = k
+            n_done += 1
+        elif noise_index[k] == block:
+            lists[1, n_refill] = k
+            n_refill += 1
+    return n_done, n_refill
+
+
 @numba.njit(nogil=True, error_model="numpy")
 def reset_columns(
     ks: NDArray[np.int64],
@@ -462,12 +481,14 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         term: NDArray[np.bool_],
         trunc: NDArray[np.bool_],
         info: NDArray[np.float64],
+        lists: NDArray[np.int64],
     ) -> tuple[int, int]:
         """``step_block`` over all N envs, block after block (``inputs`` (3, N): row 0 the
         commands [A]; rows 1 and 2 are written: the extension targets and noise draws).
 
-        Returns (envs done, envs not resetting whose noise block is used up), or, before
-        anything changes, (-1 - k, 0) if the command of env k is not finite.
+        Returns (n_done, n_refill): ``list_envs``'s lists of the envs done now and of the
+        envs whose noise block is used up, in ``lists`` (2, N) int64; or, before anything
+        changes, (-1 - k, 0) if the command of env k is not finite.
         """
         stamp  # noqa: B018  (part of numba's cache key)
         n = current.shape[0]
@@ -484,7 +505,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
             )
             n_done += done
             n_refill += refill
-        return n_done, n_refill
+        return list_envs(resetting, noise_index, noise.shape[1], lists)
 
     @numba.njit(
         cache=True, nogil=True, error_model="numpy", parallel=True, pipeline_class=NoAliasCompiler
@@ -519,6 +540,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         term: NDArray[np.bool_],
         trunc: NDArray[np.bool_],
         info: NDArray[np.float64],
+        lists: NDArray[np.int64],
     ) -> tuple[int, int]:
         """``batch_step`` with the blocks spread over numba's threads (``prange``).
 
@@ -540,7 +562,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
             )
             n_done += done
             n_refill += refill
-        return n_done, n_refill
+        return list_envs(resetting, noise_index, noise.shape[1], lists)
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def batch_reset(

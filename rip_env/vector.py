@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from rip_env import MAX_EPISODE_STEPS
 from rip_env.backends.base import Measurement
 from rip_env.backends.sim import NOISE_BLOCK, SimBackend
-from rip_env.core import N_INFO, batch_reset, batch_step, batch_step_parallel
+from rip_env.core import N_INFO, batch_reset, batch_step, batch_step_parallel, first_nonfinite
 from rip_env.env import RotaryPendulumExtensibleEnv
 from rip_env.extension import parse_extension
 from rip_env.errors import InvalidActionError, InvalidOptionError
@@ -198,8 +198,11 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._needs_reset = True
         # Per-step kernel inputs: [command A, extension target m, noise draw] per env.
         self._inputs = np.zeros((3, n))
+        # The kernel's lists of the envs done at the last step and of those out of noise.
+        self._lists = np.zeros((2, n), dtype=np.int64)
         self._mask = np.ones(n, dtype=np.bool_)
         self._mask.flags.writeable = False
+        self._info_masks = {"_" + key: self._mask for key, _ in _INFO_ROWS}
         self.parallel = parallel
         self._kernel = batch_step_parallel if parallel else batch_step
         self._compiled = False  # compiled (or loaded) with rip_env.simd.compile_wide
@@ -379,10 +382,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
 
     def _info_dict(self, info: NDArray[np.float64]) -> dict[str, Any]:
         """The info dict of the batch ``info`` array (``N_INFO`` rows, one env per column)."""
-        out: dict[str, Any] = {}
+        out = dict(self._info_masks)
         for key, row in _INFO_ROWS:
             out[key] = info[row] if isinstance(row, int) else info[row].T
-            out["_" + key] = self._mask
         return out
 
     @staticmethod
@@ -435,10 +437,10 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
 
     def _check_finite(self) -> None:
         """Raise ``InvalidActionError`` for the first non-finite command of this step."""
-        bad = np.flatnonzero(~np.isfinite(self._inputs[0]))
-        if bad.shape[0]:
+        bad = first_nonfinite(self._inputs[0:1])
+        if bad >= 0:
             raise InvalidActionError(
-                f"actions[{bad[0]}]: expected a finite current [A], found {self._inputs[0, bad[0]]!r}"
+                f"actions[{bad}]: expected a finite current [A], found {self._inputs[0, bad]!r}"
             )
 
     def step(
@@ -456,11 +458,11 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         n = self.num_envs
         # Envs done at the previous step reset after this one (self._prev_done, which the
         # kernel then overwrites with this step's terminations and truncations).
-        resets = np.flatnonzero(self._prev_done) if self._n_done else None
+        resets = self._lists[0, : self._n_done].copy() if self._n_done else None
         if self._n_refill:
             # Draw nothing for a step that is refused (the kernel checks the commands).
             self._check_finite()
-            refill = np.flatnonzero(~self._prev_done & (self._noise_index == NOISE_BLOCK))
+            refill = self._lists[1, : self._n_refill]
             for k in refill.tolist():
                 cast(np.random.Generator, self._rngs[k]).random(out=self._noise[k])
             self._noise_index[refill] = 0
@@ -474,7 +476,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._current, self._steps, self._noise, self._noise_index, self._out, self._held,
             self._delay, self._times, self._values, self._n_points, self._wave, self._h,
             self._n_sub, self.control_dt, self._max_steps, self._cfg, self._last, obs, rew, term,
-            trunc, info,
+            trunc, info, self._lists,
         )
         if not self._compiled:
             compile_wide(self._kernel, args)
