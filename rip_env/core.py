@@ -368,15 +368,16 @@ def reset_columns(
 ) -> None:
     """Reset envs ``ks`` to their default episode (no reset options), as the single env does.
 
-    For the j-th env k = ks[j]: the default plant, sensor, task and profile columns (``*0``,
+    For the j-th env k = ks[j]: the default plant, sensor and profile columns (``*0``,
     layout of the module docstring, with ``times0``, ``values0``, ``wave0`` one row per env)
-    replace the episode's; the initial state is x_low + x_width·draws[j] (the single env's
-    ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u for the
-    standard uniforms u its generator draws) or, with ``x_width < 0``, ``x_fixed`` (the
-    hanging task); the extension starts at rest at target0[k]; the current and the step count
-    are 0; ``noise[k]`` must already hold the reset's fresh block of uniforms. Then
-    the first measurement (noise[k, 0], no delay yet: the single backend's reset) gives
-    last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
+    replace the episode's. draws[j] holds the uniforms the single env's reset draws from its
+    generator, in order: with ``x_width >= 0`` four for the initial state x_low +
+    x_width·u (the single env's ``uniform(-init_noise, init_noise, 4)``, whose value is low +
+    (high - low)·u), then the first noise block, which goes to noise[k]; with
+    ``x_width < 0`` the state is ``x_fixed`` (the hanging task) and draws[j] is the noise block.
+    The extension starts at rest at target0[k]; the current and the step count are 0. Then
+    the first measurement (the block's first draw, no delay yet: the single backend's reset)
+    gives last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
     """
     ob = np.empty(obs.shape[1], dtype=np.float32)
     for j in range(ks.shape[0]):
@@ -396,6 +397,9 @@ def reset_columns(
             wave[k, i] = wave0[k, i]
         for i in range(4):
             x[i, k] = x_low + x_width * draws[j, i] if x_width >= 0.0 else x_fixed[i]
+        off = 4 if x_width >= 0.0 else 0
+        for i in range(noise.shape[1]):
+            noise[k, i] = draws[j, off + i]
         d = target0[k]
         ext[0, k], ext[1, k], ext[2, k] = d, 0.0, 0.0
         current[k] = 0.0

@@ -16,9 +16,12 @@ resetting env's own generator draws what the single env's reset would draw, in t
 rows cached at construction), the first measurements, observations and info rows. Only envs
 whose default profile draws from the generator (``random_steps``) keep resetting through
 their single env. Every step is one call of ``rip_env.core.batch_step``, which runs, per env,
-the extension profile, the plant (``rip_env.dynamics.advance_rows``: ``advance`` stage by
-stage across a block of envs, bit-identical per env), the sensor kernel and the task kernel
-that the single env runs through its backend. Physics and task logic exist once.
+the extension profile, the plant (``rip_env.dynamics.advance_columns``: each plant through
+``rip_env.dynamics.substep``, as the single env's ``advance``), the sensor kernel and the task
+kernels that the single env runs through its backend. Physics and task logic exist once. The
+batch arrays hold one env per column and the loops over envs compile to SIMD code
+(``rip_env.simd``), each lane computing what the scalar code computes for one env, so the
+results stay bit-identical.
 
 Autoreset follows Gymnasium's ``AutoresetMode.NEXT_STEP`` (as ``CartPoleVectorEnv``): the step
 after an env terminates or truncates resets it, ignores its action and returns its reset
@@ -31,8 +34,11 @@ side in separate processes, and on a busy machine threads that wait for each oth
 step much slower rather than faster. Without JIT (``NUMBA_DISABLE_JIT=1``) the results are the
 same, much slower.
 
-Memory: each env's batch state is about 2.8 KiB (mostly its block of
-``rip_env.backends.sim.NOISE_BLOCK`` noise draws), plus its private single env.
+Memory: each env's batch state is about 2.7 KiB (mostly its block of
+``rip_env.backends.sim.NOISE_BLOCK`` uniform noise draws), plus its private single env.
+
+The first step compiles the batch kernel (about 20 s) unless numba's on-disk cache holds it
+from an earlier run (then about 0.1 s); ``benchmarks/perf_env.py`` measures both.
 """
 
 from __future__ import annotations
@@ -261,23 +267,22 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._x_low = -first.init_noise
         self._x_width = first.init_noise - (-first.init_noise) if self._draw_state else -1.0
         self._x_fixed = np.array([0.0, 0.0, np.pi, 0.0])
-        self._draws = np.zeros((n, 4))
+        # A reset's uniforms in the order the single env's reset draws them: the initial state
+        # (balance task), then the first noise block; one generator call per env.
+        self._draws = np.zeros((n, (4 if self._draw_state else 0) + NOISE_BLOCK))
+        self._all_fast = bool(fast.all())
 
     def _autoreset(
         self, ks: NDArray[np.intp], obs: NDArray[np.float32], info: NDArray[np.float64]
     ) -> None:
         """Reset envs ``ks`` without options; write their reset observations and info rows."""
-        fast = ks[self._fast_reset[ks]]
+        fast = ks if self._all_fast else ks[self._fast_reset[ks]]
         if fast.shape[0]:
-            draw = self._draw_state
+            rngs, draws = self._rngs, self._draws
             for j, k in enumerate(fast.tolist()):
-                rng = cast(np.random.Generator, self._rngs[k])
-                # The single env's reset draws: initial state, then the first noise block.
-                if draw:
-                    rng.random(out=self._draws[j])
-                rng.random(out=self._noise[k])
+                cast(np.random.Generator, rngs[k]).random(out=draws[j])
             batch_reset(
-                fast.astype(np.int64), self._draws, self._x_low, self._x_width, self._x_fixed,
+                fast, draws, self._x_low, self._x_width, self._x_fixed,
                 self._c0, self._decay0, self._sc0, self._delay0, self._times0,
                 self._values0, self._n_points0, self._wave0, self._target0, self._c,
                 self._decay, self._sc, self._x,
