@@ -20,7 +20,8 @@ Writes ``report.md`` and PNG figures into ``results/paper/`` (default):
 - Section 6 / Table 4: the downward identification (task "hanging") and its first gain.
 
 The true σ (``info["sigma"]``) is used here only for scoring. ``--quick`` runs a shortened
-version (< 1 min) for the test suite.
+version (< 1 min) for the test suite; ``--seeds N`` adds every extension scenario for seeds
+0..N-1 (``ROBUSTNESS``).
 """
 
 from __future__ import annotations
@@ -165,6 +166,32 @@ def extension_run(d_end: float, t0: float, duration: float, steps: int,
     return runs
 
 
+ROBUSTNESS = {
+    **SCENARIOS,
+    "default plant, fast ramp 0 → 0.6 m in 3 s": {
+        "d_end": 0.6, "t0": 2.0, "duration": 3.0, "steps": 20000, "plant": {}, "agent": {}},
+}
+"""The extension scenarios of ``--seeds``: those of the report and a fast ramp on the default plant."""
+
+
+def robustness(seeds: int) -> dict[str, list[tuple[bool, float]]]:
+    """The self-tuning agent on every ``ROBUSTNESS`` scenario for seeds 0 .. seeds-1: per run
+    (stayed up, largest |gain error| [%] against the LQR on the true σ at the final length)."""
+    out: dict[str, list[tuple[bool, float]]] = {}
+    for name, sc in ROBUSTNESS.items():
+        profile = {"profile": "ramp", "start": 0.0, "end": sc["d_end"], "t0": sc["t0"],
+                   "duration": sc["duration"]}
+        true_params = PlantParams().replace(**sc["plant"])
+        out[name] = []
+        for seed in range(seeds):
+            st = SelfTuningLQR(obs_mode="sensors", **sc["agent"])
+            rec = rollout(_env("realistic", extension=profile, params=true_params), st, sc["steps"], seed=seed)
+            f_true = design_gain(sigma(true_params, rec["info"]["extension"]),
+                                 true_params.arm_length, true_params.gravity)
+            out[name].append((bool(rec["up"]), float(np.max(np.abs(100 * (st.gain - f_true) / np.abs(f_true))))))
+    return out
+
+
 def hanging_run(steps: int, sensors: str = "realistic") -> dict[str, Any]:
     agent = SelfTuningLQR(obs_mode="sensors", task="hanging", prior=0.5 * T1)
     rec = rollout(_env(sensors, task="hanging"), agent, steps)
@@ -260,6 +287,9 @@ def main(argv: list[str] | None = None) -> Path:
     ap = argparse.ArgumentParser(description="Reproduce the paper's tables and figures.")
     ap.add_argument("--quick", action="store_true", help="short version (< 1 min)")
     ap.add_argument("--out", default=os.path.join("results", "paper"))
+    ap.add_argument("--seeds", type=int, default=0,
+                    help="also run every extension scenario (and a fast ramp on the default plant) "
+                         "for seeds 0..N-1 with the self-tuning agent")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -278,6 +308,7 @@ def main(argv: list[str] | None = None) -> Path:
     else:
         exts = {k: extension_run(**v) for k, v in SCENARIOS.items()}
     hang = None if quick else hanging_run(8000)
+    robust = robustness(args.seeds) if args.seeds > 0 else {}
     figs = _plots(out, t3_ideal, eig, exts)
 
     L: list[str] = []
@@ -371,6 +402,14 @@ def main(argv: list[str] | None = None) -> Path:
             L.append("\nNo first gain was designed (the gate did not converge).\n")
         for e in a.events:
             L.append(f"- t = {e['t']:.2f} s: {e['event']} ({e['reason']})")
+        L.append("")
+    if robust:
+        L.append(f"## Robustness: the self-tuning agent on the extension scenarios, seeds 0-{args.seeds - 1}\n")
+        L.append("| scenario | stayed up | largest gain error vs the true-σ LQR [%] |\n|---|---|---|")
+        for name, runs in robust.items():
+            up = sum(r[0] for r in runs)
+            worst = max(r[1] for r in runs if r[0]) if up else math.nan
+            L.append(f"| {name} | {up}/{len(runs)} | {worst:.2f} |")
         L.append("")
     L.append("## Figures\n")
     for f in figs:
