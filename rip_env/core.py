@@ -193,23 +193,23 @@ def step_block(
     term: NDArray[np.bool_],
     trunc: NDArray[np.bool_],
     info: NDArray[np.float64],
-) -> tuple[int, int]:
+) -> None:
     """One control period of the envs of block b, lo = b·BLOCK <= k < hi = min(lo + BLOCK, N)
     (array layout: module docstring).
 
     Per env, the sequence of ``RotaryPendulumExtensibleEnv.step`` with the simulated backend:
     saturate the command, evaluate the extension target at the previous sample time, advance
     the plant, ``sense``, then the task against the last reported measurement. It runs as
-    three passes over the block: the extension targets (scalar code: profiles differ in
-    length), the plants (``advance_columns``) and the sensors and task, the last two as SIMD
-    loops.
+    passes over the block: the noise draws and constant extension targets, the other
+    profiles (scalar code: profiles differ in length), the plants (``advance_columns``), the
+    sensors and task, and the observations; all but the profile pass are SIMD loops.
 
     Every env of the block is computed, including those with ``resetting[k]`` (done at the
     previous step): these reset right after this step, which overwrites every row written
     here except their reward 0 and terminated = truncated = False (Gymnasium's next-step
     autoreset). Writes obs[k], rew[k], term[k], trunc[k] (``steps >= max_steps``; never when
     ``max_steps <= 0``), info[:, k] and resetting[k] for the next step (terminated or
-    truncated now). Returns (envs done now, envs not resetting whose noise block is used up).
+    truncated now).
     """
     # Block index rather than (lo, hi): a call with more than 30 arguments compiles to
     # CALL_FUNCTION_EX, which numba cannot inline.
@@ -238,8 +238,6 @@ def step_block(
                 steps[k] * control_dt,
             )
     advance_columns(c, x, ext, current, u, tg, decay, h, n_sub, lo, hi)
-    n_done = 0
-    n_refill = 0
     for j in range(m):
         k = lo + j
         p = coefficients_at(c, k)
@@ -279,8 +277,6 @@ def step_block(
         info[10, k], info[11, k], info[12, k], info[13, k] = x[0, k], x[1, k], x[2, k], x[3, k]
         info[14, k] = current[k]
         resetting[k] = done | tr
-        n_done += done | tr
-        n_refill += keep & (noise_index[k] == noise.shape[1])
     # The observations (rates against the last reported measurement, which is then
     # replaced), one loop per layout: with the row length a constant, the stores of an env's
     # row form one group that LLVM vectorizes (``obs`` is C-contiguous).
@@ -307,7 +303,6 @@ def step_block(
             r3 = held[3, k] if dl else out[3, k]
             flat[4 * k], flat[4 * k + 1], flat[4 * k + 2], flat[4 * k + 3] = r0, r1, r2, r3
             last[0, k], last[1, k], last[2, k], last[3, k] = r0, r1, r2, r3
-    return n_done, n_refill
 
 
 @_jit_inline
@@ -499,16 +494,12 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         bad = first_nonfinite(inputs[0:1])
         if bad >= 0:
             return -1 - bad, 0
-        n_done = 0
-        n_refill = 0
         for b in range((n + BLOCK - 1) // BLOCK):
-            done, refill = step_block(
+            step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
                 noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
-            n_done += done
-            n_refill += refill
         return list_envs(resetting, noise_index, noise.shape[1], lists)
 
     @numba.njit(
@@ -556,16 +547,12 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         bad = first_nonfinite(inputs[0:1])
         if bad >= 0:
             return -1 - bad, 0
-        n_done = 0
-        n_refill = 0
         for b in numba.prange((n + BLOCK - 1) // BLOCK):
-            done, refill = step_block(
+            step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
                 noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
-            n_done += done
-            n_refill += refill
         return list_envs(resetting, noise_index, noise.shape[1], lists)
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -88,12 +88,6 @@ def task_tuple(cfg: NDArray[np.float64]) -> TaskCoefficients:
 
 
 @_inline
-def task_tuple_at(cfg: NDArray[np.float64], k: int) -> TaskCoefficients:
-    """Column k of a (``N_TASK_COEFFS``, N) configuration array as a tuple."""
-    return cfg[0, k], cfg[1, k], cfg[2, k], cfg[3, k], cfg[4, k], cfg[5, k], cfg[6, k], cfg[7, k]
-
-
-@_inline
 def observation(
     cfg: NDArray[np.float64],
     theta1: float,
