@@ -291,6 +291,8 @@ def main(argv: list[str] | None = None) -> Path:
                     help="also run every extension scenario (and a fast ramp on the default plant) "
                          "for seeds 0..N-1 with the self-tuning agent")
     args = ap.parse_args(argv)
+    if args.seeds < 0:
+        ap.error(f"--seeds: expected a number of seeds >= 0, found {args.seeds}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()

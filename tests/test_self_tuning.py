@@ -201,3 +201,11 @@ def test_fast_extension_waits_then_recovers() -> None:
     assert opened and opened[0] > 4.0  # only after the ramp (1 s → 4 s)
     f_true = design_gain(info["sigma"], p.arm_length, p.gravity)
     assert np.all(np.abs(agent.gain - f_true) <= 0.05 * np.abs(f_true)), (agent.gain, f_true)
+
+
+def test_paper_script_refuses_a_negative_seed_count(capsys: pytest.CaptureFixture[str]) -> None:
+    from benchmarks import paper
+
+    with pytest.raises(SystemExit):
+        paper.main(["--seeds", "-1"])
+    assert "--seeds: expected a number of seeds >= 0, found -1" in capsys.readouterr().err
