@@ -257,20 +257,35 @@ def test_watchdog_cuts_the_motor_within_20_ms(tmp_path: Path) -> None:
                         # machine): the watchdog did its job; try again.
                         continue
                 proxy.block_commands()
+                # The frames around the trip reach the host together (as after a stall): it must
+                # still raise on, and log, the frame where the device cut the motor.
+                proxy.arm("burst", 40)
                 with pytest.raises(WatchdogTrippedError) as info:
                     for _ in range(1000):
                         b.step(1.0, 0.0)
                 assert info.value.fault == P.Fault.WATCHDOG
+                assert proxy.applied("burst") == 40
         finally:
             proxy.close()
+    # The device's side, as it sent each frame: the last command it heard first shows in the
+    # ack of sample heard; it trips at the sample where that command is 20 ms old (one sample
+    # = 1 ms of device time), not earlier and not later.
+    sent = proxy.telemetry
+    k = max(i for i in range(1, len(sent))
+            if sent[i].flags & P.Flag.WATCHDOG and not sent[i - 1].flags & P.Flag.WATCHDOG)
+    trip = sent[k]
+    j = k
+    while sent[j - 1].ack == trip.ack:
+        j -= 1
+    heard = sent[j].seq
+    assert [t.seq for t in sent[j:k + 1]] == list(range(heard, trip.seq + 1))
+    assert (trip.seq - heard + 1) * 1e-3 == pytest.approx(0.02)
+    assert trip.setpoint == 0.0 and all(t.setpoint == 1.0 for t in sent[j:k])
+    # The host's log ends on that very frame, though newer ones came in the same read.
     rows = [r for r in _rows(str(log)) if r["seq"]]
     fault = rows[-1]
-    assert int(fault["flags"]) & P.Flag.WATCHDOG and float(fault["setpoint"]) == 0.0
-    last_ack = int(fault["ack"])
-    first_in_force = min(int(r["seq"]) for r in rows if r["ack"] and int(r["ack"]) == last_ack)
-    # The last command reached the device before sample first_in_force; by the trip it was at
-    # most 20 ms old (one sample = 1 ms of device time).
-    assert (int(fault["seq"]) - first_in_force + 1) * 1e-3 <= 0.02 + 1e-9
+    assert int(fault["seq"]) == trip.seq and int(fault["flags"]) & P.Flag.WATCHDOG
+    assert float(fault["setpoint"]) == 0.0
     # Until the trip the device applied the commanded current (a command that missed its
     # sample is held, so only the first samples after reset may still show 0).
     steps = [r for r in rows if r["event"] == "step"]

@@ -334,7 +334,10 @@ class HardwareBackend:
     def _receive(self, deadline: float) -> P.Telemetry:
         """The newest telemetry frame newer than the last one, waiting until ``deadline``.
 
-        Raises DeviceTimeoutError at the deadline, DeviceResetError on a reboot.
+        Except for a fault: when frames arrive together, the first one that latches a safety
+        fault is returned instead of the newest, so the step raises on, and the log records,
+        the sample where the device cut the motor. Raises DeviceTimeoutError at the deadline,
+        DeviceResetError on a reboot.
         """
         tx = self._tx
         if tx is None:
@@ -353,6 +356,7 @@ class HardwareBackend:
                     )
                 continue
             newest: P.Telemetry | None = None
+            trip: P.Telemetry | None = None
             for payload in self._decoder.feed(data):
                 try:
                     frame = P.parse(payload)
@@ -378,6 +382,9 @@ class HardwareBackend:
                             c.dropped += frame.seq - last.seq - 1
                     if newest is not None:
                         c.skipped += 1
+                    if trip is None and frame.flags & P.FAULT_FLAGS and not (
+                            last is not None and last.flags & P.FAULT_FLAGS):
+                        trip = frame
                     c.frames += 1
                     self._last = frame
                     newest = frame
@@ -396,7 +403,7 @@ class HardwareBackend:
             c.oversize = dc.oversize
             if newest is not None:
                 self._device_counters(newest)
-                return newest
+                return newest if trip is None else trip
 
     def _device_counters(self, t: P.Telemetry) -> None:
         # The device counts since its boot in u16s that wrap; add the increments seen since our

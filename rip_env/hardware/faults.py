@@ -7,8 +7,10 @@ process (SIGTERM, then SIGKILL after a grace period) whatever happened.
 ``FaultProxy(upstream_url)`` listens on 127.0.0.1 (``proxy.url`` is what the bridge opens) and
 relays one client to the upstream device. Device-to-host bytes are cut into frames at the
 0x00 delimiters (no decoding needed) so that whole frames can be corrupted, dropped,
-duplicated, reordered, truncated or split; host-to-device bytes are decoded on the side so a
-test can read back every command the bridge sent (``proxy.commands``). The relay runs in a
+duplicated, reordered, truncated, split or held back and sent in one burst; both directions are
+also decoded on the side, so a test can read back every command the bridge sent
+(``proxy.commands``) and every telemetry frame the device sent (``proxy.telemetry``, faults
+not applied). The relay runs in a
 daemon thread; ``close()`` stops it. Loopback only.
 """
 
@@ -88,8 +90,9 @@ def emulator_process(*args: str, ready_timeout: float = 60.0) -> Iterator[Emulat
             p.stderr.close()
 
 
-FAULTS = ("corrupt", "drop", "duplicate", "reorder", "truncate", "split")
-"""Per-frame faults on the device-to-host stream, each armed for a number of frames."""
+FAULTS = ("corrupt", "drop", "duplicate", "reorder", "truncate", "split", "burst")
+"""Per-frame faults on the device-to-host stream, each armed for a number of frames ("burst":
+the frames are held and written together after the last of them, as a stalled host reads them)."""
 
 
 @dataclass
@@ -133,9 +136,13 @@ class FaultProxy:
         self._stop = False
         self._held: bytes | None = None
         self._buf = bytearray()
+        self._burst: list[bytes] = []
         self._cmd_decoder = StreamDecoder()
+        self._tel_decoder = StreamDecoder()
         self.commands: list[tuple[float, P.Command]] = []
         """(time.perf_counter s, command) of every valid command the bridge sent."""
+        self.telemetry: list[P.Telemetry] = []
+        """Every telemetry frame the device sent while not silenced, in order, before faults."""
         self.frames_to_host = 0
         self._thread = threading.Thread(target=self._run, name="fault-proxy", daemon=True)
         self._thread.start()
@@ -222,6 +229,11 @@ class FaultProxy:
                 out = [frame]
             if self._take("duplicate"):
                 out.append(out[-1])
+            if self._take("burst"):
+                self._burst += out
+                if self._armed.counts["burst"] > 0:
+                    return
+                out, self._burst = [b"".join(self._burst)], []
             split = self._take("split")
             truncate = self._take("truncate")
         for f in out:
@@ -274,6 +286,13 @@ class FaultProxy:
                                 break
                             frame = bytes(self._buf[: i + 1])
                             del self._buf[: i + 1]
+                            for payload in self._tel_decoder.feed(frame):
+                                try:
+                                    t = P.parse(payload)
+                                except P.MalformedFrameError:
+                                    continue
+                                if isinstance(t, P.Telemetry):
+                                    self.telemetry.append(t)
                             self._frames_out(frame, client)
                 if client in ready:
                     data = client.recv(65536)
