@@ -8,19 +8,20 @@ plus the one-sample delay), which the simulated backend runs each control period
 plant through ``rip_env.dynamics.substep``, as ``advance`` does), the sensor kernel with the
 delay of ``sense``, and the task kernels (``rip_env.task.rates``, ``reward``, ``terminated``):
 the same operations, in the same order per env, that the single env makes through its
-backend, hence bit-identical results. ``batch_reset`` writes the default episodes of the envs
-that autoreset (``reset_columns``). Fusing them into one compiled call per step is what makes
-the simulator fast: the Python overhead of a call is paid once per step, not once per kernel.
+backend, hence bit-identical results. In the same call it refills used-up noise blocks and
+writes the default episodes of the envs that autoreset (``begin_step``, ``reset_columns``),
+drawing from each env's own generator (``rip_env.bitgen``). Fusing them into one compiled
+call per step is what makes the simulator fast: the Python overhead of a call is paid once
+per step, not once per kernel or per env.
 
 The batch arrays hold one env per column (structure of arrays), and the loops over envs are
 free of C library calls (``rip_env.vecmath``) and exception branches (error_model "numpy"), so
 LLVM compiles them to SIMD code (``rip_env.simd``): several envs per instruction, each lane
 computing exactly what the scalar code computes for one env.
 
-The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``batch_reset``,
-``first_nonfinite``) are numba ``njit(cache=True)`` kernels whose cache entries are keyed by
-the sources of the modules they compile in (``rip_env.jitcache``); the small kernels are
-inlined into them. ``batch_step_parallel`` is the same loop as ``batch_step`` compiled with
+The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``first_nonfinite``)
+are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
+modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them. ``batch_step_parallel`` is the same loop as ``batch_step`` compiled with
 ``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so the
 results do not depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
 ``NUMBA_DISABLE_JIT=1`` everything runs as Python with the same results, only slower;
@@ -52,6 +53,8 @@ array               shape       content
 ``last``            (4, N)      the last reported measurement [θ1, θ2, i, d]
 ``obs``             (N, D)      observations, float32, the single env's layout
 ``info``            (15, N)     info rows (``N_INFO``)
+``resets``          (N,) int64  written: the envs reset by the step, first n of them
+``rng``             (2, N)      int64: each env generator's ``rip_env.bitgen.generator_pointers``
 ==================  ==========  ================================================================
 """
 
@@ -63,7 +66,8 @@ from numpy.typing import NDArray
 
 from typing import Any
 
-from rip_env import dynamics, extension, params, sensors, simd, task, vecmath
+from rip_env import bitgen, dynamics, extension, params, sensors, simd, task, vecmath
+from rip_env.bitgen import next_double
 from rip_env.dynamics import Coefficients, advance, advance_columns, coefficients, coefficients_at
 from rip_env.extension import profile_value
 from rip_env.jitcache import source_stamp
@@ -306,28 +310,36 @@ def step_block(
 
 
 @_jit_inline
-def list_envs(
-    resetting: NDArray[np.bool_], noise_index: NDArray[np.int64], block: int, lists: NDArray[np.int64]
-) -> tuple[int, int]:
-    """After a batch step: write into lists[0] the envs done now (they reset at the next step)
-    and into lists[1] the other envs whose noise block (of length ``block``) is used up;
-    return the two counts. Saves the vector env a few numpy passes per step."""
-    n_done = 0
-    n_refill = 0
+def begin_step(
+    resetting: NDArray[np.bool_],
+    noise: NDArray[np.float64],
+    noise_index: NDArray[np.int64],
+    rng: NDArray[np.int64],
+    resets: NDArray[np.int64],
+) -> int:
+    """Before a batch step: list in ``resets`` the envs that reset at this step (done at the
+    previous one) and return their count; refill the noise block of every other env that has
+    used its block up, from its generator (``rng[:, k]``: ``rip_env.bitgen``), as the single
+    backend refills before its next draw."""
+    n_reset = 0
     for k in range(resetting.shape[0]):
         if resetting[k]:
-            lists[0, n_done] = k
-            n_done += 1
-        elif noise_index[k] == block:
-            lists[1, n_refill] = k
-            n_refill += 1
-    return n_done, n_refill
+            resets[n_reset] = k
+            n_reset += 1
+        elif noise_index[k] >= noise.shape[1]:
+            fn, state = rng[0, k], rng[1, k]
+            for i in range(noise.shape[1]):
+                noise[k, i] = next_double(fn, state)
+            noise_index[k] = 0
+    return n_reset
 
 
 @numba.njit(nogil=True, error_model="numpy")
 def reset_columns(
     ks: NDArray[np.int64],
-    draws: NDArray[np.float64],
+    n_ks: int,
+    fast: NDArray[np.bool_],
+    rng: NDArray[np.int64],
     x_low: float,
     x_width: float,
     x_fixed: NDArray[np.float64],
@@ -361,22 +373,24 @@ def reset_columns(
     obs: NDArray[np.float32],
     info: NDArray[np.float64],
 ) -> None:
-    """Reset envs ``ks`` to their default episode (no reset options), as the single env does.
+    """Reset the envs k = ks[j], j < n_ks, with ``fast[k]`` to their default episode (no reset
+    options), as the single env does.
 
-    For the j-th env k = ks[j]: the default plant, sensor and profile columns (``*0``,
-    layout of the module docstring, with ``times0``, ``values0``, ``wave0`` one row per env)
-    replace the episode's. draws[j] holds the uniforms the single env's reset draws from its
-    generator, in order: with ``x_width >= 0`` four for the initial state x_low +
-    x_width·u (the single env's ``uniform(-init_noise, init_noise, 4)``, whose value is low +
-    (high - low)·u), then the first noise block, which goes to noise[k]; with
-    ``x_width < 0`` the state is ``x_fixed`` (the hanging task) and draws[j] is the noise block.
-    The extension starts at rest at target0[k]; the current and the step count are 0. Then
-    the first measurement (the block's first draw, no delay yet: the single backend's reset)
-    gives last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
+    The default plant, sensor and profile columns (``*0``, layout of the module docstring, with
+    ``times0``, ``values0``, ``wave0`` one row per env) replace the episode's. Env k's generator
+    (``rng[:, k]``, ``rip_env.bitgen``) draws what the single env's reset draws, in order: with
+    ``x_width >= 0`` four uniforms for the initial state x_low + x_width·u (the single env's
+    ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u), then the first
+    noise block; with ``x_width < 0`` the state is ``x_fixed`` (the hanging task) and only the
+    block is drawn. The extension starts at rest at target0[k]; the current and the step count
+    are 0. Then the first measurement (the block's first draw, no delay yet: the single
+    backend's reset) gives last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
     """
     ob = np.empty(obs.shape[1], dtype=np.float32)
-    for j in range(ks.shape[0]):
+    for j in range(n_ks):
         k = ks[j]
+        if not fast[k]:
+            continue
         for i in range(c.shape[0]):
             c[i, k] = c0[i, k]
         decay[0, k], decay[1, k] = decay0[0, k], decay0[1, k]
@@ -390,11 +404,11 @@ def reset_columns(
         n_points[k] = m
         for i in range(3):
             wave[k, i] = wave0[k, i]
+        fn, state = rng[0, k], rng[1, k]
         for i in range(4):
-            x[i, k] = x_low + x_width * draws[j, i] if x_width >= 0.0 else x_fixed[i]
-        off = 4 if x_width >= 0.0 else 0
+            x[i, k] = x_low + x_width * next_double(fn, state) if x_width >= 0.0 else x_fixed[i]
         for i in range(noise.shape[1]):
-            noise[k, i] = draws[j, off + i]
+            noise[k, i] = next_double(fn, state)
         d = target0[k]
         ext[0, k], ext[1, k], ext[2, k] = d, 0.0, 0.0
         current[k] = 0.0
@@ -415,7 +429,7 @@ def reset_columns(
         )
 
 
-def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
+def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
     """Build the cached kernels called from Python (``stamp``: see ``rip_env.jitcache``)."""
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -480,27 +494,54 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         term: NDArray[np.bool_],
         trunc: NDArray[np.bool_],
         info: NDArray[np.float64],
-        lists: NDArray[np.int64],
-    ) -> tuple[int, int]:
-        """``step_block`` over all N envs, block after block (``inputs`` (3, N): row 0 the
-        commands [A]; rows 1 and 2 are written: the extension targets and noise draws).
+        resets: NDArray[np.int64],
+        rng: NDArray[np.int64],
+        fast: NDArray[np.bool_],
+        x_low: float,
+        x_width: float,
+        x_fixed: NDArray[np.float64],
+        c0: NDArray[np.float64],
+        decay0: NDArray[np.float64],
+        sc0: NDArray[np.float64],
+        delay0: NDArray[np.bool_],
+        times0: NDArray[np.float64],
+        values0: NDArray[np.float64],
+        n_points0: NDArray[np.int64],
+        wave0: NDArray[np.float64],
+        target0: NDArray[np.float64],
+    ) -> int:
+        """One step of the vector env: ``begin_step``, ``step_block`` over all N envs, block
+        after block, then ``reset_columns`` for the envs done at the previous step.
 
-        Returns (n_done, n_refill): ``list_envs``'s lists of the envs done now and of the
-        envs whose noise block is used up, in ``lists`` (2, N) int64; or, before anything
-        changes, (-1 - k, 0) if the command of env k is not finite.
+        ``inputs`` (3, N): row 0 the commands [A]; rows 1 and 2 are written (the extension
+        targets and noise draws). ``rng`` (2, N) int64: each env's ``generator_pointers``
+        (``rip_env.bitgen``), from which the noise refills and the resets draw. Envs with
+        ``fast[k]`` False (a default profile that itself draws) are listed but not reset: the
+        caller resets them after the call. The ``*0`` arrays, ``x_low``, ``x_width`` and
+        ``x_fixed`` are the default episodes (``reset_columns``).
+
+        Returns the number of envs reset by this step, listed in ``resets[:n]``; or, before
+        anything changes (nothing drawn), -1 - k if the command of env k is not finite.
         """
         stamp  # noqa: B018  (part of numba's cache key)
         n = current.shape[0]
         bad = first_nonfinite(inputs[0:1])
         if bad >= 0:
-            return -1 - bad, 0
+            return -1 - bad
+        n_reset = begin_step(resetting, noise, noise_index, rng, resets)
         for b in range((n + BLOCK - 1) // BLOCK):
             step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
                 noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
-        return list_envs(resetting, noise_index, noise.shape[1], lists)
+        reset_columns(
+            resets, n_reset, fast, rng, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
+            times0, values0, n_points0, wave0, target0, c, decay, sc, x, ext, current, steps,
+            noise, noise_index, out, held, delay, times, values, n_points, wave, cfg, last, obs,
+            info,
+        )
+        return n_reset
 
     @numba.njit(
         cache=True, nogil=True, error_model="numpy", parallel=True, pipeline_class=NoAliasCompiler
@@ -535,9 +576,24 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         term: NDArray[np.bool_],
         trunc: NDArray[np.bool_],
         info: NDArray[np.float64],
-        lists: NDArray[np.int64],
-    ) -> tuple[int, int]:
-        """``batch_step`` with the blocks spread over numba's threads (``prange``).
+        resets: NDArray[np.int64],
+        rng: NDArray[np.int64],
+        fast: NDArray[np.bool_],
+        x_low: float,
+        x_width: float,
+        x_fixed: NDArray[np.float64],
+        c0: NDArray[np.float64],
+        decay0: NDArray[np.float64],
+        sc0: NDArray[np.float64],
+        delay0: NDArray[np.bool_],
+        times0: NDArray[np.float64],
+        values0: NDArray[np.float64],
+        n_points0: NDArray[np.int64],
+        wave0: NDArray[np.float64],
+        target0: NDArray[np.float64],
+    ) -> int:
+        """``batch_step`` with the blocks spread over numba's threads (``prange``); the draws
+        (``begin_step``, ``reset_columns``) stay serial.
 
         A separate function rather than a second compilation of ``batch_step``: numba's cache
         keys entries by function and signature, not by the ``parallel`` flag.
@@ -546,63 +602,25 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any, Any]:
         n = current.shape[0]
         bad = first_nonfinite(inputs[0:1])
         if bad >= 0:
-            return -1 - bad, 0
+            return -1 - bad
+        n_reset = begin_step(resetting, noise, noise_index, rng, resets)
         for b in numba.prange((n + BLOCK - 1) // BLOCK):
             step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
                 noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
-        return list_envs(resetting, noise_index, noise.shape[1], lists)
-
-    @numba.njit(cache=True, nogil=True, error_model="numpy")
-    def batch_reset(
-        ks: NDArray[np.int64],
-        draws: NDArray[np.float64],
-        x_low: float,
-        x_width: float,
-        x_fixed: NDArray[np.float64],
-        c0: NDArray[np.float64],
-        decay0: NDArray[np.float64],
-        sc0: NDArray[np.float64],
-        delay0: NDArray[np.bool_],
-            times0: NDArray[np.float64],
-        values0: NDArray[np.float64],
-        n_points0: NDArray[np.int64],
-        wave0: NDArray[np.float64],
-        target0: NDArray[np.float64],
-        c: NDArray[np.float64],
-        decay: NDArray[np.float64],
-        sc: NDArray[np.float64],
-        x: NDArray[np.float64],
-        ext: NDArray[np.float64],
-        current: NDArray[np.float64],
-        steps: NDArray[np.int64],
-        noise: NDArray[np.float64],
-        noise_index: NDArray[np.int64],
-        out: NDArray[np.float64],
-        held: NDArray[np.float64],
-        delay: NDArray[np.bool_],
-        times: NDArray[np.float64],
-        values: NDArray[np.float64],
-        n_points: NDArray[np.int64],
-        wave: NDArray[np.float64],
-        cfg: NDArray[np.float64],
-        last: NDArray[np.float64],
-        obs: NDArray[np.float32],
-        info: NDArray[np.float64],
-    ) -> None:
-        """``reset_columns``, called from Python (the vector env's autoresets)."""
-        stamp  # noqa: B018  (part of numba's cache key)
         reset_columns(
-            ks, draws, x_low, x_width, x_fixed, c0, decay0, sc0, delay0, times0, values0,
-            n_points0, wave0, target0, c, decay, sc, x, ext, current, steps, noise, noise_index,
-            out, held, delay, times, values, n_points, wave, cfg, last, obs, info,
+            resets, n_reset, fast, rng, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
+            times0, values0, n_points0, wave0, target0, c, decay, sc, x, ext, current, steps,
+            noise, noise_index, out, held, delay, times, values, n_points, wave, cfg, last, obs,
+            info,
         )
+        return n_reset
 
-    return sim_step, batch_step, batch_step_parallel, batch_reset
+    return sim_step, batch_step, batch_step_parallel
 
 
-sim_step, batch_step, batch_step_parallel, batch_reset = _entry_points(
-    source_stamp(dynamics, extension, params, sensors, simd, task, vecmath)
+sim_step, batch_step, batch_step_parallel = _entry_points(
+    source_stamp(bitgen, dynamics, extension, params, sensors, simd, task, vecmath)
 )

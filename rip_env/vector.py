@@ -9,14 +9,14 @@ terminations, truncations and info values (``sigma`` to rounding, see below).
 How: a reset called by the user goes through a private single env per slot
 (``RotaryPendulumExtensibleEnv``), so options, randomization, seeding and the generator's
 draws are the single env's own code; the slot's simulator state is then copied into batch
-arrays (layout in ``rip_env.core``). An autoreset (no options) is batched instead: each
-resetting env's own generator draws what the single env's reset would draw, in the same order
-(the initial state's four uniforms, then a block of noise), and one call of
-``rip_env.core.batch_reset`` writes the default episodes (plant, sensor, task and profile
-rows cached at construction), the first measurements, observations and info rows. Only envs
-whose default profile draws from the generator (``random_steps``) keep resetting through
-their single env. Every step is one call of ``rip_env.core.batch_step``, which runs, per env,
-the extension profile, the plant (``rip_env.dynamics.advance_columns``: each plant through
+arrays (layout in ``rip_env.core``). Every step is one call of ``rip_env.core.batch_step``.
+It refills the noise blocks that are used up and autoresets (no options) the envs done at the
+previous step: each env's own generator draws, from within the kernel (``rip_env.bitgen``),
+what the single env would draw, in the same order (a reset: the initial state's four
+uniforms, then a block of noise), and the default episodes (plant, sensor, task and profile
+rows cached at construction) give the first measurements, observations and info rows. Only
+envs whose default profile draws from the generator (``random_steps``) autoreset through
+their single env, after the kernel call. Then, per env, it runs the extension profile, the plant (``rip_env.dynamics.advance_columns``: each plant through
 ``rip_env.dynamics.substep``, as the single env's ``advance``), the sensor kernel and the task
 kernels that the single env runs through its backend. Physics and task logic exist once. The
 batch arrays hold one env per column and the loops over envs compile to SIMD code
@@ -55,7 +55,8 @@ from numpy.typing import NDArray
 from rip_env import MAX_EPISODE_STEPS
 from rip_env.backends.base import Measurement
 from rip_env.backends.sim import NOISE_BLOCK, SimBackend
-from rip_env.core import N_INFO, batch_reset, batch_step, batch_step_parallel, first_nonfinite
+from rip_env.bitgen import generator_pointers
+from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
 from rip_env.env import RotaryPendulumExtensibleEnv
 from rip_env.extension import parse_extension
 from rip_env.errors import InvalidActionError, InvalidOptionError
@@ -196,16 +197,17 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._wave = np.zeros((n, 3))
         self._wave[:, 1] = 1.0
         self._last = np.zeros((4, n))
-        # Each env's generator, taken from its single env at every reset.
+        # Each env's generator, taken from its single env at every reset, and the addresses
+        # the kernel draws from it through (rip_env.bitgen; the list keeps the generators,
+        # hence the addresses, alive).
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._rng = np.zeros((2, n), dtype=np.int64)
         self._prev_done = np.zeros(n, dtype=np.bool_)
-        self._n_done = 0
-        self._n_refill = 0
         self._needs_reset = True
         # Per-step kernel inputs: [command A, extension target m, noise draw] per env.
         self._inputs = np.zeros((3, n))
-        # The kernel's lists of the envs done at the last step and of those out of noise.
-        self._lists = np.zeros((2, n), dtype=np.int64)
+        # The kernel's list of the envs it reset.
+        self._resets = np.zeros(n, dtype=np.int64)
         self._mask = np.ones(n, dtype=np.bool_)
         self._mask.flags.writeable = False
         self._info_masks = {"_" + key: self._mask for key, _ in _INFO_ROWS}
@@ -220,9 +222,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         A single env reset without options takes its constructor's plant, sensors, task and
         default extension profile and draws, from its generator, the initial state
         (``uniform(-init_noise, init_noise, 4)``, balance task only) and one noise block. Env
-        k's rows of that default episode are kept here; an autoreset then draws those numbers
-        from env k's generator in the same order and ``rip_env.core.batch_reset`` writes the
-        episode, without the private single env. Envs whose default profile draws from the
+        k's rows of that default episode are kept here; at an autoreset the batch kernel draws
+        those numbers from env k's generator in the same order and writes the episode
+        (``rip_env.core.reset_columns``), without the private single env. Envs whose default profile draws from the
         generator itself (``random_steps``) keep resetting through their single env.
         """
         n = self.num_envs
@@ -263,37 +265,29 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._values = np.zeros((n, width))
         self._fast_reset = fast
         # uniform(low, high) is low + (high - low)·u for the generator's standard uniforms u.
-        self._draw_state = first.task == "balance"
+        draw_state = first.task == "balance"
         self._x_low = -first.init_noise
-        self._x_width = first.init_noise - (-first.init_noise) if self._draw_state else -1.0
+        self._x_width = first.init_noise - (-first.init_noise) if draw_state else -1.0
         self._x_fixed = np.array([0.0, 0.0, np.pi, 0.0])
-        # A reset's uniforms in the order the single env's reset draws them: the initial state
-        # (balance task), then the first noise block; one generator call per env.
-        self._draws = np.zeros((n, (4 if self._draw_state else 0) + NOISE_BLOCK))
         self._all_fast = bool(fast.all())
 
-    def _autoreset(
-        self, ks: NDArray[np.intp], obs: NDArray[np.float32], info: NDArray[np.float64]
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A copy (``copy.deepcopy``, pickle) draws from its own generators: take their
+        addresses afresh (the copied ones point into the original's)."""
+        self.__dict__.update(state)
+        for k, rng in enumerate(self._rngs):
+            if rng is not None:
+                self._rng[:, k] = generator_pointers(rng)
+
+    def _autoreset_slow(
+        self, n_reset: int, obs: NDArray[np.float32], info: NDArray[np.float64]
     ) -> None:
-        """Reset envs ``ks`` without options; write their reset observations and info rows."""
-        fast = ks if self._all_fast else ks[self._fast_reset[ks]]
-        if fast.shape[0]:
-            rngs, draws = self._rngs, self._draws
-            for j, k in enumerate(fast.tolist()):
-                cast(np.random.Generator, rngs[k]).random(out=draws[j])
-            batch_reset(
-                fast, draws, self._x_low, self._x_width, self._x_fixed,
-                self._c0, self._decay0, self._sc0, self._delay0, self._times0,
-                self._values0, self._n_points0, self._wave0, self._target0, self._c,
-                self._decay, self._sc, self._x,
-                self._ext, self._current, self._steps, self._noise, self._noise_index,
-                self._out, self._held, self._delay, self._times, self._values, self._n_points,
-                self._wave, self._cfg, self._last, obs, info,
-            )
-        if fast.shape[0] < ks.shape[0]:
-            for k in ks[~self._fast_reset[ks]]:
-                obs[k], sub_info = self._reset_one(int(k), None, None)
-                self._info_row(info[:, k], sub_info)
+        """Reset, through their single envs, the envs the kernel listed but did not reset
+        (``_default_episodes``); write their reset observations and info rows."""
+        ks = self._resets[:n_reset]
+        for k in ks[~self._fast_reset[ks]].tolist():
+            obs[k], sub_info = self._reset_one(k, None, None)
+            self._info_row(info[:, k], sub_info)
 
     # ------------------------------------------------------------------ options
     def _per_env(self, key: str, value: Any) -> list[Any]:
@@ -369,6 +363,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._held[:, k] = st.held
         self._delay[k] = st.delay
         self._rngs[k] = st.rng
+        self._rng[:, k] = generator_pointers(st.rng)
         # The batch holds the only copy of the noise block from here on.
         backend.adopt_noise(self._noise[k])
         profile = env._profile
@@ -413,8 +408,6 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             obs[k], sub_info = self._reset_one(k, seeds[k], per_env[k])
             self._info_row(info[:, k], sub_info)
         self._prev_done[:] = False
-        self._n_done = 0
-        self._n_refill = 0
         self._needs_reset = False
         return obs, self._info_dict(info)
 
@@ -461,37 +454,30 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         self._actions(actions)
         n = self.num_envs
-        # Envs done at the previous step reset after this one (self._prev_done, which the
-        # kernel then overwrites with this step's terminations and truncations).
-        resets = self._lists[0, : self._n_done].copy() if self._n_done else None
-        if self._n_refill:
-            # Draw nothing for a step that is refused (the kernel checks the commands).
-            self._check_finite()
-            refill = self._lists[1, : self._n_refill]
-            for k in refill.tolist():
-                cast(np.random.Generator, self._rngs[k]).random(out=self._noise[k])
-            self._noise_index[refill] = 0
         obs = np.empty((n, self._obs_dim), dtype=np.float32)
         rew = np.empty(n)
         term = np.empty(n, dtype=np.bool_)
         trunc = np.empty(n, dtype=np.bool_)
         info = np.empty((N_INFO, n))
+        # Envs done at the previous step (self._prev_done, which the kernel then overwrites
+        # with this step's terminations and truncations) reset in this call.
         args = (
             self._prev_done, self._inputs, self._c, self._decay, self._sc, self._x, self._ext,
             self._current, self._steps, self._noise, self._noise_index, self._out, self._held,
             self._delay, self._times, self._values, self._n_points, self._wave, self._h,
             self._n_sub, self.control_dt, self._max_steps, self._cfg, self._last, obs, rew, term,
-            trunc, info, self._lists,
+            trunc, info, self._resets, self._rng, self._fast_reset, self._x_low, self._x_width,
+            self._x_fixed, self._c0, self._decay0, self._sc0, self._delay0, self._times0,
+            self._values0, self._n_points0, self._wave0, self._target0,
         )
         if not self._compiled:
             compile_wide(self._kernel, args)
             self._compiled = True
-        n_done, n_refill = self._kernel(*args)
-        if n_done < 0:
+        n_reset = self._kernel(*args)
+        if n_reset < 0:
             self._check_finite()
-        self._n_done, self._n_refill = n_done, n_refill
-        if resets is not None:
-            self._autoreset(resets, obs, info)
+        if n_reset and not self._all_fast:
+            self._autoreset_slow(n_reset, obs, info)
         return obs, rew, term, trunc, self._info_dict(info)
 
     def close_extras(self, **kwargs: Any) -> None:

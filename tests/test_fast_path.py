@@ -169,11 +169,11 @@ def test_first_nonfinite() -> None:
 def test_cached_entry_points_are_keyed_by_the_sources_they_compile_in(tmp_path: Path) -> None:
     # numba's cache watches only a kernel's own file; the entry points carry a stamp of the
     # other modules in their closure, which numba hashes into the cache key.
-    from rip_env import core, dynamics, extension, params, sensors, simd, task, vecmath
+    from rip_env import bitgen, core, dynamics, extension, params, sensors, simd, task, vecmath
     from rip_env.jitcache import source_stamp
 
-    stamp = source_stamp(dynamics, extension, params, sensors, simd, task, vecmath)
-    for kernel in (core.sim_step, core.batch_step, core.batch_step_parallel, core.batch_reset):
+    stamp = source_stamp(bitgen, dynamics, extension, params, sensors, simd, task, vecmath)
+    for kernel in (core.sim_step, core.batch_step, core.batch_step_parallel):
         assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [stamp]
     for kernel in (task.evaluate, task.write_observation, sensors.measure):
         assert [cell.cell_contents for cell in kernel.py_func.__closure__] == [source_stamp(vecmath)]

@@ -150,7 +150,7 @@ def test_sensors_mode_and_hanging_task_over_a_noise_block() -> None:
 
 def test_batched_autoreset_matches_single_envs_hanging_and_delayed() -> None:
     # Autoresets of the hanging task (a fixed initial state, no draw) with one-sample-delayed
-    # sensors given to the constructor, reset by rip_env.core.batch_reset; the random_steps
+    # sensors given to the constructor, reset inside the batch kernel; the random_steps
     # profile, which draws at every reset, keeps its single-env reset.
     from rip_env.params import SensorParams
 
@@ -206,6 +206,26 @@ def test_parallel_kernel_gives_the_same_results() -> None:
             np.testing.assert_array_equal(x1, x2)
         for key in r1[4]:
             np.testing.assert_array_equal(r1[4][key], r2[4][key])
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copy_draws_from_its_own_generators(how: str) -> None:
+    # The kernel draws through addresses of the envs' generators (rip_env.bitgen): a copy must
+    # take its own, or it would advance (or, once the original is gone, read freed) state.
+    import copy
+    import pickle
+
+    vec = _make_vec(num_envs=4, max_episode_steps=40)
+    vec.reset(seed=3)
+    rng = np.random.default_rng(1)
+    for _ in range(30):
+        vec.step(rng.uniform(-4, 4, size=(4, 1)))
+    twin = copy.deepcopy(vec) if how == "deepcopy" else pickle.loads(pickle.dumps(vec))
+    actions = rng.uniform(-4, 4, size=(600, 4, 1))  # autoresets and noise refills included
+    first = [vec.step(a)[0] for a in actions]
+    del vec
+    second = [twin.step(a)[0] for a in actions]
+    np.testing.assert_array_equal(np.array(first), np.array(second))
 
 
 def test_returned_arrays_are_not_reused() -> None:

@@ -1,0 +1,71 @@
+"""Uniform draws from numpy Generators inside compiled kernels.
+
+The vector env's envs each own a ``numpy.random.Generator`` (the single env's ``np_random``),
+and an env's autoreset and noise refills draw from it exactly what the single env would draw.
+Doing those draws from Python costs a call per env (about 1 µs each, several per step at 1024
+envs); ``next_double`` lets the batch kernel make them itself, through the interface numpy
+documents for this purpose ("Extending via Numba": ``bit_generator.ctypes.next_double`` and
+``bit_generator.ctypes.state_address``).
+
+``Generator.random()`` computes each float64 as ``next_double(state)`` of its bit generator and
+``Generator.uniform(low, high)`` as ``low + (high - low)·next_double(state)``, so a kernel that
+calls the same function on the same state draws the same stream, and numpy calls before or
+after continue it (tests/test_bitgen.py). Conditions, kept by the vector env:
+
+- the Generator object is kept alive while its addresses are in use (the addresses point into
+  it), and a copy of the env takes its copied Generators' addresses afresh
+  (``RotaryPendulumExtensibleVectorEnv.__setstate__``, for ``copy.deepcopy`` and pickle);
+- no other thread draws from it during the kernel call (numpy's own lock is bypassed; the
+  batch kernel draws in a serial loop, also with ``parallel=True``).
+
+With ``NUMBA_DISABLE_JIT=1`` the same call goes through ctypes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from typing import Any
+
+import numba
+import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
+
+
+def generator_pointers(rng: np.random.Generator) -> tuple[int, int]:
+    """(address of ``next_double``, address of its state) of ``rng``'s bit generator."""
+    iface = rng.bit_generator.ctypes
+    fn = ctypes.cast(iface.next_double, ctypes.c_void_p).value
+    if not fn or not iface.state_address:  # pragma: no cover - numpy always provides both
+        raise ValueError(f"expected a bit generator with a ctypes interface, found {rng.bit_generator!r}")
+    return int(fn), int(iface.state_address)
+
+
+@intrinsic
+def _next_double_jit(typingctx: Any, fn: Any, state: Any) -> Any:
+    sig = types.float64(types.int64, types.int64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        void_p = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.DoubleType(), [void_p])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        return builder.call(f, [builder.inttoptr(args[1], void_p)])
+
+    return sig, codegen
+
+
+_CFUNCS: dict[int, Any] = {}
+
+
+def _next_double_python(fn: int, state: int) -> float:
+    fn = int(fn)  # the kernels pass numpy integers
+    f = _CFUNCS.get(fn)
+    if f is None:
+        f = _CFUNCS[fn] = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_void_p)(fn)
+    return float(f(int(state)))
+
+
+next_double = _next_double_python if numba.config.DISABLE_JIT else _next_double_jit
+"""next_double(fn, state) -> float in [0, 1): the next standard uniform of the bit generator
+whose ``generator_pointers`` are (fn, state); only from compiled code (or without JIT)."""
