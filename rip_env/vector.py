@@ -37,7 +37,7 @@ same, much slower.
 Memory: each env's batch state is about 2.7 KiB (mostly its block of
 ``rip_env.backends.sim.NOISE_BLOCK`` uniform noise draws), plus its private single env.
 
-The first step compiles the batch kernel (about 20 s) unless numba's on-disk cache holds it
+The first step compiles the batch kernel (about 25 s) unless numba's on-disk cache holds it
 from an earlier run (then about 0.1 s); ``benchmarks/perf_env.py`` measures both.
 """
 
