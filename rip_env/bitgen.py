@@ -18,7 +18,7 @@ after continue it (tests/test_bitgen.py). Conditions, kept by the vector env:
 - no other thread draws from it during the kernel call (numpy's own lock is bypassed; the
   batch kernel draws in a serial loop, also with ``parallel=True``).
 
-With ``NUMBA_DISABLE_JIT=1`` the same call goes through ctypes.
+From Python (a kernel's ``py_func``, ``NUMBA_DISABLE_JIT=1``) the same call goes through ctypes.
 """
 
 from __future__ import annotations
@@ -26,11 +26,10 @@ from __future__ import annotations
 import ctypes
 from typing import Any
 
-import numba
 import numpy as np
 from llvmlite import ir
 from numba.core import types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 
 def generator_pointers(rng: np.random.Generator) -> tuple[int, int]:
@@ -58,7 +57,10 @@ def _next_double_jit(typingctx: Any, fn: Any, state: Any) -> Any:
 _CFUNCS: dict[int, Any] = {}
 
 
-def _next_double_python(fn: int, state: int) -> float:
+def next_double(fn: int, state: int) -> float:
+    """The next standard uniform in [0, 1) of the bit generator whose ``generator_pointers``
+    are (fn, state). In compiled code a direct call (``_next_double_jit``); from Python (a
+    kernel's ``py_func``, ``NUMBA_DISABLE_JIT=1``) through ctypes."""
     fn = int(fn)  # the kernels pass numpy integers
     f = _CFUNCS.get(fn)
     if f is None:
@@ -66,6 +68,10 @@ def _next_double_python(fn: int, state: int) -> float:
     return float(f(int(state)))
 
 
-next_double = _next_double_python if numba.config.DISABLE_JIT else _next_double_jit
-"""next_double(fn, state) -> float in [0, 1): the next standard uniform of the bit generator
-whose ``generator_pointers`` are (fn, state); only from compiled code (or without JIT)."""
+@overload(next_double, inline="always")
+def _next_double_overload(fn, state):  # type: ignore[no-untyped-def]
+    # (numba compares the argument lists of these two functions, annotations included)
+    def impl(fn, state):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+        return _next_double_jit(fn, state)
+
+    return impl

@@ -8,9 +8,10 @@ plus the one-sample delay), which the simulated backend runs each control period
 plant through ``rip_env.dynamics.substep``, as ``advance`` does), the sensor kernel with the
 delay of ``sense``, and the task kernels (``rip_env.task.rates``, ``reward``, ``terminated``):
 the same operations, in the same order per env, that the single env makes through its
-backend, hence bit-identical results. In the same call it refills used-up noise blocks and
-writes the default episodes of the envs that autoreset (``begin_step``, ``reset_columns``),
-drawing from each env's own generator (``rip_env.bitgen``). Fusing them into one compiled
+backend, hence bit-identical results. In the same call it writes the default episodes of the
+envs that autoreset (``reset_columns``). The sensor noise is one uniform draw u per control
+period from the env's own generator (the noise is Φ⁻¹(u)), made inside the kernels
+(``rip_env.bitgen``), as are the draws of a reset. Fusing them into one compiled
 call per step is what makes the simulator fast: the Python overhead of a call is paid once
 per step, not once per kernel or per env.
 
@@ -39,9 +40,9 @@ array               shape       content
 ``ext``             (3, N)      true extension [d m, ḋ m/s, d̈ m/s²]
 ``current``         (N,)        true motor current [A]
 ``steps``           (N,) int64  control periods since reset
-``noise``           (N, B)      uniform draws u ∈ [0, 1) of each env's generator, used in order
-                                (the noise ν = Φ⁻¹(u): ``rip_env.sensors.normal_quantile``)
-``noise_index``     (N,) int64  next unused column of ``noise``
+``rng``             (2, N)      int64: each env generator's ``rip_env.bitgen.generator_pointers``
+                                (its noise draws u ∈ [0, 1); ν = Φ⁻¹(u):
+                                ``rip_env.sensors.normal_quantile``)
 ``out``, ``held``   (4, N)      newest and previous sensor sample [θ1, θ2, i, d]
 ``delay``           (N,) bool   report ``held`` (one sample late) instead of ``out``
 ``times``,          (N, L)      extension profile breakpoints [s] and values [m], first
@@ -54,7 +55,6 @@ array               shape       content
 ``obs``             (N, D)      observations, float32, the single env's layout
 ``info``            (15, N)     info rows (``N_INFO``)
 ``resets``          (N,) int64  written: the envs reset by the step, first n of them
-``rng``             (2, N)      int64: each env generator's ``rip_env.bitgen.generator_pointers``
 ==================  ==========  ================================================================
 """
 
@@ -95,8 +95,7 @@ def sense(
     x: NDArray[np.float64],
     ext: NDArray[np.float64],
     current: float,
-    noise: NDArray[np.float64],
-    noise_index: int,
+    u: float,
     out: NDArray[np.float64],
     held: NDArray[np.float64],
     delay: bool,
@@ -104,13 +103,13 @@ def sense(
     """Sample the sensors of one plant and return what reaches the host.
 
     Measures the true state x = [θ1, θ̇1, θ2, θ̇2], current [A] and extension ext[0] [m]
-    with the noise Φ⁻¹(``noise[noise_index]``) into ``out`` = [θ1, θ2, i, d]
+    with the noise Φ⁻¹(u) (u: a uniform draw) into ``out`` = [θ1, θ2, i, d]
     (``rip_env.sensors.sample``); with ``delay`` the previous sample is moved to ``held``
     first and reported instead. Returns the reported (θ1 rad, θ2 rad, i A, d m).
     """
     h0, h1, h2, h3 = out[0], out[1], out[2], out[3]
     out[0], out[1], out[2], out[3] = sample(
-        sensor_tuple(sc), x[0], x[2], current, ext[0], normal_quantile(noise[noise_index])
+        sensor_tuple(sc), x[0], x[2], current, ext[0], normal_quantile(u)
     )
     if delay:
         held[0], held[1], held[2], held[3] = h0, h1, h2, h3
@@ -177,8 +176,7 @@ def step_block(
     ext: NDArray[np.float64],
     current: NDArray[np.float64],
     steps: NDArray[np.int64],
-    noise: NDArray[np.float64],
-    noise_index: NDArray[np.int64],
+    rng: NDArray[np.int64],
     out: NDArray[np.float64],
     held: NDArray[np.float64],
     delay: NDArray[np.bool_],
@@ -224,13 +222,12 @@ def step_block(
     u = inputs[0, lo:hi]
     tg = inputs[1, lo:hi]
     nz = inputs[2, lo:hi]
-    last_noise = noise.shape[1] - 1
-    # Each env's next uniform noise draw (an indexed load, kept out of the sensor loop), and
-    # the extension target of a constant profile (profile_value returns values[0] for every
-    # t >= 0). A resetting env may have used up its noise block: its index is clamped.
+    # Each env's uniform noise draw from its generator (a call: kept out of the SIMD loops; a
+    # resetting env draws nothing, its reset draws right after this step), and the extension
+    # target of a constant profile (profile_value returns values[0] for every t >= 0).
     for j in range(m):
         k = lo + j
-        nz[j] = noise[k, min(noise_index[k], last_noise)]
+        nz[j] = 0.5 if resetting[k] else next_double(rng[0, k], rng[1, k])
         tg[j] = values[k, 0]
     # Scalar pass for the other profiles (they differ in length).
     for j in range(m):
@@ -262,7 +259,6 @@ def step_block(
         held[3, k] = h3 if dl else held[3, k]
         r0 = h0 if dl else m0
         r1 = h1 if dl else m1
-        noise_index[k] += 1
         steps[k] += 1
         keep = not resetting[k]
         done = terminated(t, r0, r1) & keep
@@ -310,27 +306,14 @@ def step_block(
 
 
 @_jit_inline
-def begin_step(
-    resetting: NDArray[np.bool_],
-    noise: NDArray[np.float64],
-    noise_index: NDArray[np.int64],
-    rng: NDArray[np.int64],
-    resets: NDArray[np.int64],
-) -> int:
+def list_resets(resetting: NDArray[np.bool_], resets: NDArray[np.int64]) -> int:
     """Before a batch step: list in ``resets`` the envs that reset at this step (done at the
-    previous one) and return their count; refill the noise block of every other env that has
-    used its block up, from its generator (``rng[:, k]``: ``rip_env.bitgen``), as the single
-    backend refills before its next draw."""
+    previous one) and return their count."""
     n_reset = 0
     for k in range(resetting.shape[0]):
         if resetting[k]:
             resets[n_reset] = k
             n_reset += 1
-        elif noise_index[k] >= noise.shape[1]:
-            fn, state = rng[0, k], rng[1, k]
-            for i in range(noise.shape[1]):
-                noise[k, i] = next_double(fn, state)
-            noise_index[k] = 0
     return n_reset
 
 
@@ -359,8 +342,6 @@ def reset_columns(
     ext: NDArray[np.float64],
     current: NDArray[np.float64],
     steps: NDArray[np.int64],
-    noise: NDArray[np.float64],
-    noise_index: NDArray[np.int64],
     out: NDArray[np.float64],
     held: NDArray[np.float64],
     delay: NDArray[np.bool_],
@@ -380,11 +361,11 @@ def reset_columns(
     ``times0``, ``values0``, ``wave0`` one row per env) replace the episode's. Env k's generator
     (``rng[:, k]``, ``rip_env.bitgen``) draws what the single env's reset draws, in order: with
     ``x_width >= 0`` four uniforms for the initial state x_low + x_width·u (the single env's
-    ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u), then the first
-    noise block; with ``x_width < 0`` the state is ``x_fixed`` (the hanging task) and only the
-    block is drawn. The extension starts at rest at target0[k]; the current and the step count
-    are 0. Then the first measurement (the block's first draw, no delay yet: the single
-    backend's reset) gives last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
+    ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u), then the
+    noise draw of the first measurement; with ``x_width < 0`` the state is ``x_fixed`` (the
+    hanging task) and only the noise is drawn. The extension starts at rest at target0[k]; the
+    current and the step count are 0. The first measurement (no delay yet: the single backend's
+    reset) gives last[:, k], held[:, k], obs[k] (rates 0) and info[:, k].
     """
     ob = np.empty(obs.shape[1], dtype=np.float32)
     for j in range(n_ks):
@@ -407,16 +388,14 @@ def reset_columns(
         fn, state = rng[0, k], rng[1, k]
         for i in range(4):
             x[i, k] = x_low + x_width * next_double(fn, state) if x_width >= 0.0 else x_fixed[i]
-        for i in range(noise.shape[1]):
-            noise[k, i] = next_double(fn, state)
+        u = next_double(fn, state)
         d = target0[k]
         ext[0, k], ext[1, k], ext[2, k] = d, 0.0, 0.0
         current[k] = 0.0
         steps[k] = 0
         m0, m1, m2, m3 = sample(
-            sensor_tuple_at(sc, k), x[0, k], x[2, k], 0.0, d, normal_quantile(noise[k, 0])
+            sensor_tuple_at(sc, k), x[0, k], x[2, k], 0.0, d, normal_quantile(u)
         )
-        noise_index[k] = 1
         out[0, k], out[1, k], out[2, k], out[3, k] = m0, m1, m2, m3
         held[0, k], held[1, k], held[2, k], held[3, k] = m0, m1, m2, m3
         last[0, k], last[1, k], last[2, k], last[3, k] = m0, m1, m2, m3
@@ -443,8 +422,8 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         d_target: float,
         h: float,
         n_sub: int,
-        noise: NDArray[np.float64],
-        noise_index: int,
+        rng_fn: int,
+        rng_state: int,
         out: NDArray[np.float64],
         held: NDArray[np.float64],
         delay: bool,
@@ -452,7 +431,9 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         """One control period of one simulated plant and its sensors.
 
         Advances x = [θ1, θ̇1, θ2, θ̇2] and ext = [d, ḋ, d̈] in place by ``n_sub`` RK4 steps of
-        h [s] with the command i_cmd [A] held (``rip_env.dynamics.advance``), then ``sense``.
+        h [s] with the command i_cmd [A] held (``rip_env.dynamics.advance``), then ``sense``
+        with the next uniform of the generator whose ``rip_env.bitgen.generator_pointers``
+        are (rng_fn, rng_state).
 
         Returns
         -------
@@ -460,7 +441,8 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         """
         stamp  # noqa: B018  (part of numba's cache key)
         current = advance(c, x, ext, current, i_cmd, d_target, h, n_sub)
-        m0, m1, m2, m3 = sense(sc, x, ext, current, noise, noise_index, out, held, delay)
+        u = next_double(rng_fn, rng_state)
+        m0, m1, m2, m3 = sense(sc, x, ext, current, u, out, held, delay)
         return current, m0, m1, m2, m3
 
     @numba.njit(cache=True, nogil=True, error_model="numpy", pipeline_class=NoAliasCompiler)
@@ -474,8 +456,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         ext: NDArray[np.float64],
         current: NDArray[np.float64],
         steps: NDArray[np.int64],
-        noise: NDArray[np.float64],
-        noise_index: NDArray[np.int64],
+        rng: NDArray[np.int64],
         out: NDArray[np.float64],
         held: NDArray[np.float64],
         delay: NDArray[np.bool_],
@@ -495,7 +476,6 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         trunc: NDArray[np.bool_],
         info: NDArray[np.float64],
         resets: NDArray[np.int64],
-        rng: NDArray[np.int64],
         fast: NDArray[np.bool_],
         x_low: float,
         x_width: float,
@@ -510,12 +490,12 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         wave0: NDArray[np.float64],
         target0: NDArray[np.float64],
     ) -> int:
-        """One step of the vector env: ``begin_step``, ``step_block`` over all N envs, block
-        after block, then ``reset_columns`` for the envs done at the previous step.
+        """One step of the vector env: ``step_block`` over all N envs, block after block, then
+        ``reset_columns`` for the envs done at the previous step (``list_resets``).
 
         ``inputs`` (3, N): row 0 the commands [A]; rows 1 and 2 are written (the extension
         targets and noise draws). ``rng`` (2, N) int64: each env's ``generator_pointers``
-        (``rip_env.bitgen``), from which the noise refills and the resets draw. Envs with
+        (``rip_env.bitgen``), from which its noise and its resets draw. Envs with
         ``fast[k]`` False (a default profile that itself draws) are listed but not reset: the
         caller resets them after the call. The ``*0`` arrays, ``x_low``, ``x_width`` and
         ``x_fixed`` are the default episodes (``reset_columns``).
@@ -528,18 +508,17 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         bad = first_nonfinite(inputs[0:1])
         if bad >= 0:
             return -1 - bad
-        n_reset = begin_step(resetting, noise, noise_index, rng, resets)
+        n_reset = list_resets(resetting, resets)
         for b in range((n + BLOCK - 1) // BLOCK):
             step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
-                noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+                rng, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
         reset_columns(
             resets, n_reset, fast, rng, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
             times0, values0, n_points0, wave0, target0, c, decay, sc, x, ext, current, steps,
-            noise, noise_index, out, held, delay, times, values, n_points, wave, cfg, last, obs,
-            info,
+            out, held, delay, times, values, n_points, wave, cfg, last, obs, info,
         )
         return n_reset
 
@@ -556,8 +535,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         ext: NDArray[np.float64],
         current: NDArray[np.float64],
         steps: NDArray[np.int64],
-        noise: NDArray[np.float64],
-        noise_index: NDArray[np.int64],
+        rng: NDArray[np.int64],
         out: NDArray[np.float64],
         held: NDArray[np.float64],
         delay: NDArray[np.bool_],
@@ -577,7 +555,6 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         trunc: NDArray[np.bool_],
         info: NDArray[np.float64],
         resets: NDArray[np.int64],
-        rng: NDArray[np.int64],
         fast: NDArray[np.bool_],
         x_low: float,
         x_width: float,
@@ -592,8 +569,8 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         wave0: NDArray[np.float64],
         target0: NDArray[np.float64],
     ) -> int:
-        """``batch_step`` with the blocks spread over numba's threads (``prange``); the draws
-        (``begin_step``, ``reset_columns``) stay serial.
+        """``batch_step`` with the blocks spread over numba's threads (``prange``); the resets
+        stay serial.
 
         A separate function rather than a second compilation of ``batch_step``: numba's cache
         keys entries by function and signature, not by the ``parallel`` flag.
@@ -603,18 +580,17 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         bad = first_nonfinite(inputs[0:1])
         if bad >= 0:
             return -1 - bad
-        n_reset = begin_step(resetting, noise, noise_index, rng, resets)
+        n_reset = list_resets(resetting, resets)
         for b in numba.prange((n + BLOCK - 1) // BLOCK):
             step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
-                noise, noise_index, out, held, delay, times, values, n_points, wave, h, n_sub,
+                rng, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
         reset_columns(
             resets, n_reset, fast, rng, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
             times0, values0, n_points0, wave0, target0, c, decay, sc, x, ext, current, steps,
-            noise, noise_index, out, held, delay, times, values, n_points, wave, cfg, last, obs,
-            info,
+            out, held, delay, times, values, n_points, wave, cfg, last, obs, info,
         )
         return n_reset
 

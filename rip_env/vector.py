@@ -10,10 +10,10 @@ How: a reset called by the user goes through a private single env per slot
 (``RotaryPendulumExtensibleEnv``), so options, randomization, seeding and the generator's
 draws are the single env's own code; the slot's simulator state is then copied into batch
 arrays (layout in ``rip_env.core``). Every step is one call of ``rip_env.core.batch_step``.
-It refills the noise blocks that are used up and autoresets (no options) the envs done at the
-previous step: each env's own generator draws, from within the kernel (``rip_env.bitgen``),
-what the single env would draw, in the same order (a reset: the initial state's four
-uniforms, then a block of noise), and the default episodes (plant, sensor, task and profile
+Each env's own generator draws, from within the kernel (``rip_env.bitgen``), what the single
+env would draw, in the same order: one uniform per step for the sensor noise, and at an
+autoreset (no options) of an env done at the previous step the initial state's four uniforms
+and the first measurement's noise; the default episodes (plant, sensor, task and profile
 rows cached at construction) give the first measurements, observations and info rows. Only
 envs whose default profile draws from the generator (``random_steps``) autoreset through
 their single env, after the kernel call. Then, per env, it runs the extension profile, the plant (``rip_env.dynamics.advance_columns``: each plant through
@@ -34,8 +34,7 @@ side in separate processes, and on a busy machine threads that wait for each oth
 step much slower rather than faster. Without JIT (``NUMBA_DISABLE_JIT=1``) the results are the
 same, much slower.
 
-Memory: each env's batch state is about 2.7 KiB (mostly its block of
-``rip_env.backends.sim.NOISE_BLOCK`` uniform noise draws), plus its private single env.
+Memory: each env's batch state is under 1 KiB, plus its private single env.
 
 The first step compiles the batch kernel (about 25 s) unless numba's on-disk cache holds it
 from an earlier run (then about 0.1 s); ``benchmarks/perf_env.py`` measures both.
@@ -54,7 +53,7 @@ from numpy.typing import NDArray
 
 from rip_env import MAX_EPISODE_STEPS
 from rip_env.backends.base import Measurement
-from rip_env.backends.sim import NOISE_BLOCK, SimBackend
+from rip_env.backends.sim import SimBackend
 from rip_env.bitgen import generator_pointers
 from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
 from rip_env.env import RotaryPendulumExtensibleEnv
@@ -186,8 +185,6 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._ext = np.zeros((3, n))
         self._current = np.zeros(n)
         self._steps = np.zeros(n, dtype=np.int64)
-        self._noise = np.zeros((n, NOISE_BLOCK))
-        self._noise_index = np.zeros(n, dtype=np.int64)
         self._out = np.zeros((4, n))
         self._held = np.zeros((4, n))
         self._delay = np.zeros(n, dtype=np.bool_)
@@ -221,7 +218,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
 
         A single env reset without options takes its constructor's plant, sensors, task and
         default extension profile and draws, from its generator, the initial state
-        (``uniform(-init_noise, init_noise, 4)``, balance task only) and one noise block. Env
+        (``uniform(-init_noise, init_noise, 4)``, balance task only) and one noise draw. Env
         k's rows of that default episode are kept here; at an autoreset the batch kernel draws
         those numbers from env k's generator in the same order and writes the episode
         (``rip_env.core.reset_columns``), without the private single env. Envs whose default profile draws from the
@@ -357,15 +354,11 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._ext[:, k] = st.ext
         self._current[k] = st.current
         self._steps[k] = st.steps
-        self._noise[k] = st.noise
-        self._noise_index[k] = st.noise_index
         self._out[:, k] = st.out
         self._held[:, k] = st.held
         self._delay[k] = st.delay
         self._rngs[k] = st.rng
         self._rng[:, k] = generator_pointers(st.rng)
-        # The batch holds the only copy of the noise block from here on.
-        backend.adopt_noise(self._noise[k])
         profile = env._profile
         m = profile.times.shape[0]
         if m > self._times.shape[1]:
@@ -463,10 +456,10 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         # with this step's terminations and truncations) reset in this call.
         args = (
             self._prev_done, self._inputs, self._c, self._decay, self._sc, self._x, self._ext,
-            self._current, self._steps, self._noise, self._noise_index, self._out, self._held,
-            self._delay, self._times, self._values, self._n_points, self._wave, self._h,
-            self._n_sub, self.control_dt, self._max_steps, self._cfg, self._last, obs, rew, term,
-            trunc, info, self._resets, self._rng, self._fast_reset, self._x_low, self._x_width,
+            self._current, self._steps, self._rng, self._out, self._held, self._delay,
+            self._times, self._values, self._n_points, self._wave, self._h, self._n_sub,
+            self.control_dt, self._max_steps, self._cfg, self._last, obs, rew, term, trunc, info,
+            self._resets, self._fast_reset, self._x_low, self._x_width,
             self._x_fixed, self._c0, self._decay0, self._sc0, self._delay0, self._times0,
             self._values0, self._n_points0, self._wave0, self._target0,
         )

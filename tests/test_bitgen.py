@@ -6,7 +6,7 @@ import numba
 import numpy as np
 import pytest
 
-from rip_env.bitgen import _next_double_python, generator_pointers, next_double
+from rip_env.bitgen import generator_pointers, next_double
 
 
 @numba.njit
@@ -42,7 +42,7 @@ def test_python_fallback_draws_the_same_stream() -> None:
     rng = np.random.default_rng(3)
     ref = np.random.default_rng(3)
     ptr = np.array(generator_pointers(rng), dtype=np.int64)
-    draws = [_next_double_python(ptr[0], ptr[1]) for _ in range(20)]
+    draws = [next_double(ptr[0], ptr[1]) for _ in range(20)]
     np.testing.assert_array_equal(draws, ref.random(20))
 
 
@@ -53,3 +53,48 @@ def test_pointers_differ_between_generators_and_follow_the_state() -> None:
     out = np.empty(10)
     _fill(fa, sa, out)
     assert b.random() == out[0]  # b's own stream was not advanced by drawing from a
+
+
+def test_simulated_backend_draws_one_uniform_per_measurement() -> None:
+    # The single env's noise stream, checked from outside: every measurement (the reset's and
+    # each step's) is the sensor model of the true state with Φ⁻¹ of the generator's next
+    # uniform, and numpy draws afterwards continue the same stream.
+    from rip_env.backends.sim import SimBackend
+    from rip_env.params import PlantParams, SensorParams
+    from rip_env.sensors import measure, normal_quantile, sensor_coefficients
+
+    sensors = SensorParams(current_noise_std=0.05)
+    b = SimBackend(PlantParams(), sensors, 1e-3, 5e-4)
+    sc = sensor_coefficients(sensors)
+    rng, twin = np.random.default_rng(5), np.random.default_rng(5)
+    want = np.empty(4)
+
+    def expect() -> np.ndarray:
+        t = b.truth()
+        measure(sc, t.state, t.current, t.extension, normal_quantile(twin.random()), want)
+        return want
+
+    m = b.reset(rng, np.array([0.0, 0.0, 0.02, 0.0]), 0.1)
+    np.testing.assert_array_equal([m.theta1, m.theta2, m.current, m.extension], expect())
+    for k in range(300):
+        m = b.step(0.5 * np.sin(0.05 * k), 0.1 + 1e-3 * k)
+        np.testing.assert_array_equal([m.theta1, m.theta2, m.current, m.extension], expect())
+    assert rng.random() == twin.random()
+
+
+def test_a_copied_single_env_draws_from_its_own_generator() -> None:
+    import copy
+
+    import gymnasium as gym
+
+    import rip_env  # noqa: F401
+
+    env = gym.make("RotaryPendulumExtensible-v0")
+    env.reset(seed=2)
+    for _ in range(20):
+        env.step(np.zeros(1, dtype=np.float32))
+    twin = copy.deepcopy(env)
+    first = [env.step(np.full(1, 0.1, dtype=np.float32))[0] for _ in range(200)]
+    del env
+    second = [twin.step(np.full(1, 0.1, dtype=np.float32))[0] for _ in range(200)]
+    np.testing.assert_array_equal(first, second)

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rip_env.bitgen import generator_pointers
 from rip_env.core import first_nonfinite, sigma_at, sim_step
 from rip_env.dynamics import advance
 from rip_env.params import PlantParams, SensorParams, kernel_coefficients, sigma
@@ -131,6 +132,9 @@ def test_sim_step_equals_plant_then_sensors(delay: bool) -> None:
     c = kernel_coefficients(PlantParams(current_time_constant=2e-3))
     sc = sensor_coefficients(SensorParams())
     noise = np.random.default_rng(11).random(200)  # uniforms: the noise is Φ⁻¹(u)
+    # sim_step draws its uniform from a generator (rip_env.bitgen): two twins of the above.
+    g2, g3 = np.random.default_rng(11), np.random.default_rng(11)
+    p2, p3 = generator_pointers(g2), generator_pointers(g3)
     x1, e1, o1, h1 = np.array([0.1, 0.0, 0.05, 0.2]), np.zeros(3), np.zeros(4), np.zeros(4)
     x2, e2, o2, h2 = x1.copy(), e1.copy(), o1.copy(), h1.copy()
     x3, e3, o3, h3 = x1.copy(), e1.copy(), o1.copy(), h1.copy()
@@ -142,8 +146,8 @@ def test_sim_step_equals_plant_then_sensors(delay: bool) -> None:
             h1[:] = o1
         measure(sc, x1, i1, e1[0], normal_quantile(noise[k]), o1)
         want = (i1, *(h1 if delay else o1))
-        got = sim_step(c, sc, x2, e2, i2, u, target, 5e-4, 2, noise, k, o2, h2, delay)
-        ref = sim_step.py_func(c, sc, x3, e3, i3, u, target, 5e-4, 2, noise, k, o3, h3, delay)
+        got = sim_step(c, sc, x2, e2, i2, u, target, 5e-4, 2, *p2, o2, h2, delay)
+        ref = sim_step.py_func(c, sc, x3, e3, i3, u, target, 5e-4, 2, *p3, o3, h3, delay)
         i2, i3 = got[0], ref[0]
         assert got == want == ref
     np.testing.assert_array_equal(x1, x2)

@@ -16,7 +16,6 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import rip_env  # noqa: F401  (registers the env)
-from rip_env.backends.sim import NOISE_BLOCK
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.vector import RotaryPendulumExtensibleVectorEnv
 
@@ -136,10 +135,10 @@ def test_per_env_reset_options_match_single_envs() -> None:
     _run_against_singles(vec, singles, 11, options, single_options, actions)
 
 
-def test_sensors_mode_and_hanging_task_over_a_noise_block() -> None:
-    # Longer than one block of noise draws, so the per-env refill from each env's generator
-    # is exercised; the hanging task keeps going without terminating.
-    steps = NOISE_BLOCK + 50
+def test_sensors_mode_and_hanging_task_over_many_steps() -> None:
+    # Each env draws its noise from its own generator at every step, over many steps; the
+    # hanging task keeps going without terminating.
+    steps = 400
     kwargs: dict[str, Any] = {"task": "hanging", "obs_mode": "sensors"}
     vec = _make_vec(num_envs=2, max_episode_steps=None, **kwargs)
     singles = [gym.make(ENV_ID, max_episode_steps=None, **kwargs) for _ in range(2)]

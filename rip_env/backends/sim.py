@@ -5,10 +5,10 @@ kernel ``rip_env.dynamics.advance`` then ``rip_env.core.sense`` (sensors and del
 kernels the vector env runs for each of its envs. Without JIT (``NUMBA_DISABLE_JIT=1``) the
 results are the same, only slower.
 
-Sensor noise is drawn from the env's generator in blocks of ``NOISE_BLOCK`` uniforms, each
-turned into a standard normal by ``rip_env.sensors.normal_quantile`` when it is used (one block
-at reset, the next when a block is used up), which keeps the per-step cost low
-and makes the random stream of an episode depend only on the seed and the step count.
+Sensor noise: each measurement takes the next uniform u of the env's generator and turns it
+into a standard normal with ``rip_env.sensors.normal_quantile`` (the reset's measurement
+draws one with numpy, each step's inside the kernel, through ``rip_env.bitgen``: one stream).
+The random stream of an episode depends only on the seed and the step count.
 """
 
 from __future__ import annotations
@@ -19,16 +19,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from rip_env.backends.base import Measurement, Truth
+from rip_env.bitgen import generator_pointers
 from rip_env.core import sim_step
 from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import measure, normal_quantile, sensor_coefficients
-
-NOISE_BLOCK = 256
-"""Standard-normal draws taken from the generator at a time. Small, because a reset draws a
-whole block (4096 made every reset, hence every autoreset of the vector env, ~20-70 µs
-dearer); large enough that the refill is a negligible part of a step."""
-
 
 def substeps(control_dt: float, physics_dt: float) -> int:
     """Physics steps per control period; raises unless control_dt is an integer multiple."""
@@ -63,10 +58,6 @@ class SimState(NamedTuple):
     """True motor current [A]."""
     steps: int
     """Control periods since reset."""
-    noise: NDArray[np.float64]
-    """The current block of uniform draws u (the noise is Φ⁻¹(u)), shape (NOISE_BLOCK,)."""
-    noise_index: int
-    """Next unused entry of ``noise``."""
     out: NDArray[np.float64]
     """Newest sensor sample [θ1 rad, θ2 rad, i A, d m]."""
     held: NDArray[np.float64]
@@ -74,7 +65,7 @@ class SimState(NamedTuple):
     delay: bool
     """Whether measurements reach the host one control period late."""
     rng: np.random.Generator
-    """The generator the noise blocks come from (the env's)."""
+    """The generator the noise comes from (the env's)."""
 
 
 class SimBackend:
@@ -102,8 +93,7 @@ class SimBackend:
         self._out = np.zeros(4)
         self._prev = np.zeros(4)
         self._rng = np.random.default_rng()
-        self._noise = np.zeros(0)
-        self._k = 0
+        self._rng_fn, self._rng_state = generator_pointers(self._rng)
 
     def reset(
         self,
@@ -125,32 +115,24 @@ class SimBackend:
                 f"initial extension: expected a value in [0, {self.params.stroke}] m, found {extension!r}"
             )
         self._rng = rng
+        self._rng_fn, self._rng_state = generator_pointers(rng)
         self._x[:] = initial_state
         self._ext[:] = (extension, 0.0, 0.0)
         self._current = 0.0
         self._steps = 0
-        self._refill()
         measure(
-            self._sc, self._x, self._current, self._ext[0], normal_quantile(self._noise[0]), self._out
+            self._sc, self._x, self._current, self._ext[0], normal_quantile(rng.random()), self._out
         )
-        self._k = 1
         self._prev[:] = self._out
         o = self._out
         return Measurement(0.0, float(o[0]), float(o[1]), float(o[2]), float(o[3]), 0)
 
-    def _refill(self) -> None:
-        self._noise = self._rng.random(NOISE_BLOCK)
-        self._k = 0
-
     def step(self, current_command: float, extension_target: float) -> Measurement:
-        if self._k == NOISE_BLOCK:
-            self._refill()
         self._current, th1, th2, i, d = sim_step(
             self._c, self._sc, self._x, self._ext, self._current, current_command,
-            extension_target, self.physics_dt, self.n_sub, self._noise, self._k, self._out,
-            self._prev, self._delay,
+            extension_target, self.physics_dt, self.n_sub, self._rng_fn, self._rng_state,
+            self._out, self._prev, self._delay,
         )
-        self._k += 1
         self._steps += 1
         return Measurement(self._steps * self.control_dt, th1, th2, i, d, 0)
 
@@ -160,18 +142,15 @@ class SimBackend:
     def state(self) -> SimState:
         """The backend's state arrays and values (see ``SimState``), by reference."""
         return SimState(
-            self._c, self._sc, self._x, self._ext, self._current, self._steps, self._noise,
-            self._k, self._out, self._prev, self._delay, self._rng,
+            self._c, self._sc, self._x, self._ext, self._current, self._steps, self._out,
+            self._prev, self._delay, self._rng,
         )
 
-    def adopt_noise(self, block: NDArray[np.float64]) -> None:
-        """Use ``block`` (equal values, e.g. a vector env's row) as the current noise block, so
-        that one copy of it exists."""
-        if block.shape != self._noise.shape:
-            raise ValueError(
-                f"noise block: expected shape {self._noise.shape}, found {block.shape}"
-            )
-        self._noise = block
+    def __setstate__(self, state: dict[str, object]) -> None:
+        """A copy (``copy.deepcopy``, pickle) draws from its own generator: take its addresses
+        afresh (the copied ones point into the original's; ``rip_env.bitgen``)."""
+        self.__dict__.update(state)
+        self._rng_fn, self._rng_state = generator_pointers(self._rng)
 
     def close(self) -> None:
         return None
