@@ -14,6 +14,7 @@ import math
 import os
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -114,6 +115,16 @@ def test_step_log_has_a_row_per_step(emulator: EmulatorProcess, tmp_path: Path) 
     assert [r["event"] for r in rows].count("reset") == 1
 
 
+def _last_command(proxy: FaultProxy, mode: int) -> P.Command:
+    """The last command the proxy recorded, once it is a ``mode`` one or after 5 s: the
+    proxy's relay thread records a command when it gets to run, which a loaded machine can
+    delay well past a millisecond."""
+    deadline = time.monotonic() + 5.0
+    while proxy.commands[-1][1].mode != mode and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return proxy.commands[-1][1]
+
+
 def test_close_commands_zero_and_disable(emulator: EmulatorProcess, tmp_path: Path) -> None:
     with FaultProxy(emulator.url) as proxy:
         env = _hw_env(proxy.url, tmp_path)
@@ -121,7 +132,7 @@ def test_close_commands_zero_and_disable(emulator: EmulatorProcess, tmp_path: Pa
         for _ in range(20):
             env.step(np.array([2.0], dtype=np.float32))
         env.close()
-        last = proxy.commands[-1][1]
+        last = _last_command(proxy, P.Mode.DISABLE)
         assert last.mode == P.Mode.DISABLE and last.current == 0.0
 
 
@@ -153,10 +164,7 @@ def test_keyboard_interrupt_zeroes_the_motor_and_closes_the_port(
         with pytest.raises(KeyboardInterrupt):
             env.step(np.array([1.0], dtype=np.float32))
         assert backend._tx is None
-        import time
-
-        time.sleep(0.05)
-        last = proxy.commands[-1][1]
+        last = _last_command(proxy, P.Mode.DISABLE)
         assert last.mode == P.Mode.DISABLE and last.current == 0.0
         env.close()
     with open(tmp_path / "log.csv", newline="") as f:
@@ -196,13 +204,24 @@ def test_hanging_task_reset_waits_for_rest(plain_emulator: EmulatorProcess, tmp_
         env.close()
 
 
+# The balance runs are real time: a machine loaded enough to stall this process for tens of
+# milliseconds (the device then holds the last command) can make the pendulum fall, and one
+# that stalls it past the emulator's 0.5 s watchdog trips it. Such a run gets one more try;
+# a controller or link that is broken fails both.
+RETRIES = 1
+
+
 @pytest.mark.slow
 def test_self_tuning_balances_10_s_over_tcp(emulator: EmulatorProcess, tmp_path: Path) -> None:
     from agents.deploy import deploy
 
-    r = deploy("self-tuning", emulator.url, 10.0, place="emulator", log_path=str(tmp_path / "tcp.csv"),
-               backend_kwargs={"settle_time": 0.02, "timeout": 1.0})
-    assert r.ended_by == "time", r.error
+    for attempt in range(RETRIES + 1):
+        r = deploy("self-tuning", emulator.url, 10.0, place="emulator",
+                   log_path=str(tmp_path / f"tcp{attempt}.csv"),
+                   backend_kwargs={"settle_time": 0.02, "timeout": 1.0})
+        if r.ended_by == "time":
+            break
+    assert r.ended_by == "time", r
     assert r.wall_s >= 10.0
     assert r.max_abs_theta2 < 0.2
     assert r.device_s > 5.0
@@ -213,16 +232,20 @@ def test_self_tuning_balances_10_s_over_a_pty(tmp_path: Path) -> None:
     with emulator_process("--pty", "--test-commands", "--seed", "9", "--watchdog-ms", "500") as emu:
         assert emu.url.startswith("/dev/")
         out = tmp_path / "report.json"
-        p = subprocess.run(
-            [sys.executable, "-m", "agents.deploy", "--agent", "self-tuning", "--port", emu.url,
-             "--seconds", "10", "--place", "emulator", "--settle-time", "0.02", "--timeout", "1",
-             "--log", str(tmp_path / "pty.csv"), "--json", str(out)],
-            capture_output=True, text=True, timeout=120, env=dict(os.environ, OPENBLAS_NUM_THREADS="1"),
-        )
+        for attempt in range(RETRIES + 1):
+            p = subprocess.run(
+                [sys.executable, "-m", "agents.deploy", "--agent", "self-tuning", "--port", emu.url,
+                 "--seconds", "10", "--place", "emulator", "--settle-time", "0.02", "--timeout", "1",
+                 "--log", str(tmp_path / f"pty{attempt}.csv"), "--json", str(out)],
+                capture_output=True, text=True, timeout=120,
+                env=dict(os.environ, OPENBLAS_NUM_THREADS="1"),
+            )
+            if p.returncode == 0 and json.loads(out.read_text())["ended_by"] == "time":
+                break
         assert p.returncode == 0, p.stdout + p.stderr
+        r = json.loads(out.read_text())
     assert "deadline misses" in p.stdout and "device response" in p.stdout
-    r = json.loads(out.read_text())
-    assert r["ended_by"] == "time" and r["wall_s"] >= 10.0 and r["max_abs_theta2"] < 0.2
+    assert r["ended_by"] == "time" and r["wall_s"] >= 10.0 and r["max_abs_theta2"] < 0.2, r
 
 
 def test_extension_profile_drives_the_device(emulator: EmulatorProcess, tmp_path: Path) -> None:

@@ -250,6 +250,32 @@ class FaultProxy:
             client.sendall(f)
             self.frames_to_host += 1
 
+    def _from_host(self, data: bytes, up: socket.socket) -> None:
+        """Record the commands in ``data`` and relay it to the device (unless blocked)."""
+        now = time.perf_counter()
+        for payload in self._cmd_decoder.feed(data):
+            try:
+                f = P.parse(payload)
+            except P.MalformedFrameError:
+                continue
+            if isinstance(f, P.Command):
+                self.commands.append((now, f))
+        if not self._blocked:
+            up.sendall(data)
+
+    def _drain_host(self, client: socket.socket, up: socket.socket) -> None:
+        """Relay what the host sent and the relay has not read yet, once its side is gone."""
+        try:
+            client.settimeout(0.0)
+            while True:
+                data = client.recv(65536)
+                if not data:
+                    return
+                self._from_host(data, up)
+        except OSError:
+            # Nothing left to read (or the device is gone too).
+            return
+
     def _run(self) -> None:
         self._listener.settimeout(0.05)
         client: socket.socket | None = None
@@ -298,19 +324,12 @@ class FaultProxy:
                     data = client.recv(65536)
                     if not data:
                         break
-                    now = time.perf_counter()
-                    for payload in self._cmd_decoder.feed(data):
-                        try:
-                            f = P.parse(payload)
-                        except P.MalformedFrameError:
-                            continue
-                        if isinstance(f, P.Command):
-                            self.commands.append((now, f))
-                    if not self._blocked:
-                        up.sendall(data)
+                    self._from_host(data, up)
         except OSError:
-            # Either side went away; the relay ends like a cable would.
-            pass
+            # Either side went away; the relay ends like a cable would, which still delivers
+            # the bytes the host sent before it closed (a host that sends DISABLE and closes
+            # while telemetry is still coming in makes the send above fail first).
+            self._drain_host(client, up)
         finally:
             for s in (client, up):
                 try:
