@@ -1,22 +1,23 @@
 """Uniform draws from numpy Generators inside compiled kernels.
 
-The vector env's envs each own a ``numpy.random.Generator`` (the single env's ``np_random``),
-and an env's autoreset and noise refills draw from it exactly what the single env would draw.
-Doing those draws from Python costs a call per env (about 1 µs each, several per step at 1024
-envs); ``next_double`` lets the batch kernel make them itself, through the interface numpy
-documents for this purpose ("Extending via Numba": ``bit_generator.ctypes.next_double`` and
-``bit_generator.ctypes.state_address``).
+Each env owns a ``numpy.random.Generator`` (``np_random``); its sensors take one uniform from
+it per measurement (the noise is Φ⁻¹(u)) and a reset takes the initial state's uniforms.
+Drawing from Python costs a call per env and draw (about 1 µs; the vector env steps 1024 envs
+in about 60 µs); ``next_double`` lets the compiled kernels (``rip_env.core``) draw themselves,
+through the interface numpy documents for this purpose ("Extending via Numba":
+``bit_generator.ctypes.next_double`` and ``bit_generator.ctypes.state_address``).
 
 ``Generator.random()`` computes each float64 as ``next_double(state)`` of its bit generator and
 ``Generator.uniform(low, high)`` as ``low + (high - low)·next_double(state)``, so a kernel that
 calls the same function on the same state draws the same stream, and numpy calls before or
-after continue it (tests/test_bitgen.py). Conditions, kept by the vector env:
+after continue it (tests/test_bitgen.py). Conditions, kept by the simulated backend and the
+vector env:
 
 - the Generator object is kept alive while its addresses are in use (the addresses point into
-  it), and a copy of the env takes its copied Generators' addresses afresh
-  (``RotaryPendulumExtensibleVectorEnv.__setstate__``, for ``copy.deepcopy`` and pickle);
-- no other thread draws from it during the kernel call (numpy's own lock is bypassed; the
-  batch kernel draws in a serial loop, also with ``parallel=True``).
+  it), and a copy takes its copied Generator's addresses afresh (``__setstate__`` of
+  ``SimBackend`` and ``RotaryPendulumExtensibleVectorEnv``, for ``copy.deepcopy`` and pickle);
+- no other thread draws from it during the kernel call (numpy's own lock is bypassed; with
+  ``parallel=True`` each env, hence each generator, belongs to one thread's block).
 
 From Python (a kernel's ``py_func``, ``NUMBA_DISABLE_JIT=1``) the same call goes through ctypes.
 """

@@ -22,9 +22,10 @@ computing exactly what the scalar code computes for one env.
 
 The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``first_nonfinite``)
 are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
-modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them. ``batch_step_parallel`` is the same loop as ``batch_step`` compiled with
-``parallel=True`` (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so the
-results do not depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
+modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them.
+``batch_step_parallel`` is the same loop as ``batch_step`` compiled with ``parallel=True``
+(``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so the results do not
+depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
 ``NUMBA_DISABLE_JIT=1`` everything runs as Python with the same results, only slower;
 ``kernel.py_func`` is the uncompiled reference path that tests compare against.
 

@@ -16,9 +16,10 @@ autoreset (no options) of an env done at the previous step the initial state's f
 and the first measurement's noise; the default episodes (plant, sensor, task and profile
 rows cached at construction) give the first measurements, observations and info rows. Only
 envs whose default profile draws from the generator (``random_steps``) autoreset through
-their single env, after the kernel call. Then, per env, it runs the extension profile, the plant (``rip_env.dynamics.advance_columns``: each plant through
-``rip_env.dynamics.substep``, as the single env's ``advance``), the sensor kernel and the task
-kernels that the single env runs through its backend. Physics and task logic exist once. The
+their single env, after the kernel call. Per env, the step runs the extension profile, the
+plant (``rip_env.dynamics.advance_columns``: each plant through ``rip_env.dynamics.substep``,
+as the single env's ``advance``), the sensor kernel and the task kernels that the single env
+runs through its backend. Physics and task logic exist once. The
 batch arrays hold one env per column and the loops over envs compile to SIMD code
 (``rip_env.simd``), each lane computing what the scalar code computes for one env, so the
 results stay bit-identical.
@@ -221,8 +222,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         (``uniform(-init_noise, init_noise, 4)``, balance task only) and one noise draw. Env
         k's rows of that default episode are kept here; at an autoreset the batch kernel draws
         those numbers from env k's generator in the same order and writes the episode
-        (``rip_env.core.reset_columns``), without the private single env. Envs whose default profile draws from the
-        generator itself (``random_steps``) keep resetting through their single env.
+        (``rip_env.core.reset_columns``), without the private single env. Envs whose default
+        profile draws from the generator itself (``random_steps``) keep resetting through
+        their single env.
         """
         n = self.num_envs
         first = self._envs[0]
