@@ -361,8 +361,9 @@ def reset_columns(
     The default plant, sensor and profile columns (``*0``, layout of the module docstring, with
     ``times0``, ``values0``, ``wave0`` one row per env) replace the episode's. Env k's generator
     (``rng[:, k]``, ``rip_env.bitgen``) draws what the single env's reset draws, in order: with
-    ``x_width >= 0`` four uniforms for the initial state x_low + x_width·u (the single env's
-    ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u), then the
+    ``x_width >= 0`` four uniforms for the initial state x_fixed + (x_low + x_width·u) (the
+    single env's ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u,
+    plus its offset: 0 for the balance task, [0, 0, π, 0] for the swing-up task), then the
     noise draw of the first measurement; with ``x_width < 0`` the state is ``x_fixed`` (the
     hanging task) and only the noise is drawn. The extension starts at rest at target0[k]; the
     current and the step count are 0. The first measurement (no delay yet: the single backend's
@@ -388,7 +389,11 @@ def reset_columns(
             wave[k, i] = wave0[k, i]
         fn, state = rng[0, k], rng[1, k]
         for i in range(4):
-            x[i, k] = x_low + x_width * next_double(fn, state) if x_width >= 0.0 else x_fixed[i]
+            x[i, k] = (
+                x_fixed[i] + (x_low + x_width * next_double(fn, state))
+                if x_width >= 0.0
+                else x_fixed[i]
+            )
         u = next_double(fn, state)
         d = target0[k]
         ext[0, k], ext[1, k], ext[2, k] = d, 0.0, 0.0

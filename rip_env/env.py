@@ -18,7 +18,7 @@ from rip_env.params import PlantParams, SensorParams, sigma
 from rip_env.task import evaluate, task_config, write_observation
 
 OBS_MODES = ("state", "sensors")
-TASKS = ("balance", "hanging")
+TASKS = ("balance", "hanging", "swingup")
 RESET_OPTIONS = ("state", "extension", "params", "randomize", "sensors")
 
 
@@ -110,27 +110,38 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         reward = control_dt · (2 − min(cost, 1))
 
     with (w1, w2, wi) = ``reward_weights`` = (0.01, 1.0, 0.01), the LQR weights Q = diag(1, ·,
-    100, ·), r = 1 of Table 2 divided by 100, and Δθ2 = θ2 (balance) or wrap(θ2 − π) (hanging).
+    100, ·), r = 1 of Table 2 divided by 100, and Δθ2 = θ2 (balance, swingup: the measured θ2,
+    wrapped to [-π, π), so upright is 0) or wrap(θ2 − π) (hanging).
     Every step alive earns at least ``control_dt``, and termination forfeits all later reward,
-    so falling early never pays. Velocities are left out: their backward differences carry
+    so falling early never pays. In the swing-up task a hanging pendulum earns ``control_dt``
+    per step (cost min(π², 1) = 1) and one upright at rest with the arm at 0 up to
+    2·``control_dt``, the most any step can earn, so no motion (spinning through upright
+    included: it spends most of each turn at |θ2| > 1 rad, where the cost is clipped at 1)
+    earns more than balancing. The reward is flat for |θ2| ≳ 1 rad: a learner swinging up from
+    hanging sees no gradient until the pendulum gets within about 1 rad of upright. Velocities are left out: their backward differences carry
     quantization noise that would make the reward depend on the sensor model. A 20 s episode
     kept perfectly upright returns 40.
 
     ## Starting state
     ``task="balance"``: θ1, θ2 ~ U(-0.05, 0.05) rad, θ̇1, θ̇2 ~ U(-0.05, 0.05) rad/s, at rest
-    extension d*(0). ``task="hanging"``: at rest hanging down (θ2 = π). ``options["state"]``
-    sets [θ1, θ̇1, θ2, θ̇2] exactly.
+    extension d*(0). ``task="hanging"``: at rest hanging down (θ2 = π). ``task="swingup"``:
+    hanging, perturbed by the balance task's draws: θ1, θ̇1, θ̇2 ~ U(-0.05, 0.05) and
+    θ2 = π + U(-0.05, 0.05) (``init_noise``; the same four draws of the env's generator, in the
+    same order, with π added to θ2). ``options["state"]`` sets [θ1, θ̇1, θ2, θ̇2] exactly. On
+    the hardware backend the initial state only says which position to wait for: hanging
+    (hanging, swingup) means no operator, the reset waits until the pendulum hangs still.
 
     ## Episode end
     Termination: |θ2| > ``theta2_limit`` (balance task only, default 0.5 rad), or
-    |θ1| > ``arm_travel`` (default π rad). Truncation: ``gym.make`` wraps the env in
+    |θ1| > ``arm_travel`` (default π rad; every task, the only one of hanging and swingup). Truncation: ``gym.make`` wraps the env in
     ``TimeLimit(max_episode_steps=20000)``, i.e. 20 s at the default 1 ms control period;
     pass ``max_episode_steps`` to ``gym.make`` for another horizon or control period.
 
     ## Arguments
     ``gym.make("RotaryPendulumExtensible-v0", **kwargs)`` with
 
-    - ``task``: ``"balance"`` (default) or ``"hanging"``.
+    - ``task``: ``"balance"`` (default), ``"hanging"`` or ``"swingup"`` (start hanging, reward
+      upright, no θ2 termination).
     - ``obs_mode``: ``"state"`` (default) or ``"sensors"``.
     - ``sensors``: ``"realistic"`` (default: 4096-count encoders, 0.02 A noise, 0.01 A offset),
       ``"ideal"`` or a ``SensorParams``.
@@ -330,7 +341,11 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             return s.copy()
         if self.task == "hanging":
             return np.array([0.0, 0.0, math.pi, 0.0])
-        return self.np_random.uniform(-self.init_noise, self.init_noise, size=4)
+        x = self.np_random.uniform(-self.init_noise, self.init_noise, size=4)
+        if self.task == "swingup":
+            # Hanging: the vector env's reset kernel adds the same offset (rip_env.core).
+            x = x + np.array([0.0, 0.0, math.pi, 0.0])
+        return x
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -382,7 +397,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         if self._task_cfg_for is not self._episode_params:
             self._task_cfg = task_config(
                 self.control_dt, self.reward_weights, self.theta2_limit,
-                self._episode_params.arm_travel, self.task == "balance", self.obs_mode == "state",
+                self._episode_params.arm_travel, self.task, self.obs_mode == "state",
             )
             self._task_cfg_for = self._episode_params
         return self._task_cfg

@@ -1,4 +1,4 @@
-"""The balance task over measurements: observation, reward and termination, written once.
+"""The tasks over measurements: observation, reward and termination, written once.
 
 The single env (any backend, simulated or hardware), the vector env and the device emulator
 turn measurements into (observation, reward, terminated) with the compiled kernels of this
@@ -14,13 +14,18 @@ A measurement is ``(θ1 rad, θ2 rad wrapped, i A, d m)`` as ``rip_env.backends.
 reports it. The observation, reward and termination follow the env's class docstring:
 
     θ̇1 ≈ (θ1 − θ1_prev) / control_dt,   θ̇2 ≈ wrap(θ2 − θ2_prev) / control_dt
-    cost   = w1·θ1² + w2·Δθ2² + wi·u²,   Δθ2 = θ2 (balance) or wrap(θ2 − π) (hanging)
+    cost   = w1·θ1² + w2·Δθ2² + wi·u²,   Δθ2 = θ2 (balance, swingup) or wrap(θ2 − π) (hanging)
     reward = control_dt · (2 − min(cost, 1))
     terminated = |θ1| > arm_travel  or  (balance and |θ2| > theta2_limit)
 
+The measured θ2 is already wrapped to [-π, π), so Δθ2 = θ2 is the wrapped angle from upright
+in the swing-up task as well: hanging costs min(π², 1) = 1, upright at rest 0. The swing-up
+task is the balance task's reward without its θ2 termination.
+
 ``cfg`` layout (indices ``T_*``):
-[control_dt s, w1, w2, wi, theta2_limit rad, arm_travel rad, balance (1.0/0.0),
-state observation (1.0: 6-vector "state" mode, 0.0: 4-vector "sensors" mode)].
+[control_dt s, w1, w2, wi, theta2_limit rad, arm_travel rad, task code (``TASK_CODES``:
+0.0 hanging, 1.0 balance, 2.0 swingup), state observation (1.0: 6-vector "state" mode, 0.0:
+4-vector "sensors" mode)].
 """
 
 from __future__ import annotations
@@ -36,8 +41,14 @@ from rip_env.jitcache import source_stamp
 from rip_env import vecmath
 from rip_env.vecmath import wrap_angle
 
-T_DT, T_W1, T_W2, T_WI, T_THETA2_LIMIT, T_ARM_TRAVEL, T_BALANCE, T_STATE_OBS = range(8)
+T_DT, T_W1, T_W2, T_WI, T_THETA2_LIMIT, T_ARM_TRAVEL, T_TASK, T_STATE_OBS = range(8)
 N_TASK_COEFFS = 8
+
+TASK_HANGING, TASK_BALANCE, TASK_SWINGUP = 0.0, 1.0, 2.0
+TASK_CODES: dict[str, float] = {
+    "hanging": TASK_HANGING, "balance": TASK_BALANCE, "swingup": TASK_SWINGUP,
+}
+"""The task code of ``cfg[T_TASK]`` for each task name (``rip_env.env.TASKS``)."""
 
 # Inlined into compiled callers, where a call would cost more than the kernels' work. Not
 # cached: their code is cached as part of the entry points below and of the batch loop.
@@ -49,7 +60,7 @@ def task_config(
     reward_weights: tuple[float, float, float],
     theta2_limit: float,
     arm_travel: float,
-    balance: bool,
+    task: str,
     state_obs: bool,
 ) -> NDArray[np.float64]:
     """The ``cfg`` vector of the kernels (layout in the module docstring), shape (8,).
@@ -62,8 +73,10 @@ def task_config(
         (w1 [1/rad²], w2 [1/rad²], wi [1/A²]).
     theta2_limit, arm_travel
         Termination bounds on |θ2| and |θ1| [rad].
-    balance
-        ``True`` for the balance task (θ2 = 0 target, |θ2| terminates), ``False`` for hanging.
+    task
+        ``"balance"`` (θ2 = 0 target, |θ2| terminates), ``"hanging"`` (θ2 = π target) or
+        ``"swingup"`` (θ2 = 0 target, no θ2 termination); a ``KeyError`` for another name
+        (the env validates its ``task`` argument first).
     state_obs
         ``True`` for the 6-vector "state" observation, ``False`` for the 4-vector "sensors" one.
     """
@@ -72,7 +85,7 @@ def task_config(
     cfg[T_W1], cfg[T_W2], cfg[T_WI] = reward_weights
     cfg[T_THETA2_LIMIT] = theta2_limit
     cfg[T_ARM_TRAVEL] = arm_travel
-    cfg[T_BALANCE] = 1.0 if balance else 0.0
+    cfg[T_TASK] = TASK_CODES[task]
     cfg[T_STATE_OBS] = 1.0 if state_obs else 0.0
     return cfg
 
@@ -129,7 +142,7 @@ def rates(
 @_inline
 def reward(t: TaskCoefficients, theta1: float, theta2: float, u: float) -> float:
     """Per-step reward from the measured angles θ1, θ2 [rad] and the applied command u [A]."""
-    dev = theta2 if t[T_BALANCE] != 0.0 else wrap_angle(theta2 - math.pi)
+    dev = theta2 if t[T_TASK] != TASK_HANGING else wrap_angle(theta2 - math.pi)
     cost = t[T_W1] * theta1 * theta1 + t[T_W2] * dev * dev + t[T_WI] * u * u
     return t[T_DT] * (2.0 - min(cost, 1.0))
 
@@ -138,7 +151,7 @@ def reward(t: TaskCoefficients, theta1: float, theta2: float, u: float) -> float
 def terminated(t: TaskCoefficients, theta1: float, theta2: float) -> bool:
     """Whether the measured angles θ1, θ2 [rad] end the episode."""
     return (abs(theta1) > t[T_ARM_TRAVEL]) | (
-        (t[T_BALANCE] != 0.0) & (abs(theta2) > t[T_THETA2_LIMIT])
+        (t[T_TASK] == TASK_BALANCE) & (abs(theta2) > t[T_THETA2_LIMIT])
     )
 
 

@@ -219,7 +219,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
 
         A single env reset without options takes its constructor's plant, sensors, task and
         default extension profile and draws, from its generator, the initial state
-        (``uniform(-init_noise, init_noise, 4)``, balance task only) and one noise draw. Env
+        (``uniform(-init_noise, init_noise, 4)``, balance and swingup tasks; swingup adds π to
+        θ2) and one noise draw. Env
         k's rows of that default episode are kept here; at an autoreset the batch kernel draws
         those numbers from env k's generator in the same order and writes the episode
         (``rip_env.core.reset_columns``), without the private single env. Envs whose default
@@ -263,11 +264,14 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._times = np.zeros((n, width))
             self._values = np.zeros((n, width))
         self._fast_reset = fast
-        # uniform(low, high) is low + (high - low)·u for the generator's standard uniforms u.
-        draw_state = first.task == "balance"
+        # uniform(low, high) is low + (high - low)·u for the generator's standard uniforms u;
+        # the swing-up task adds its hanging offset to the draws, the hanging task draws none.
+        draw_state = first.task in ("balance", "swingup")
         self._x_low = -first.init_noise
         self._x_width = first.init_noise - (-first.init_noise) if draw_state else -1.0
-        self._x_fixed = np.array([0.0, 0.0, np.pi, 0.0])
+        self._x_fixed = (
+            np.zeros(4) if first.task == "balance" else np.array([0.0, 0.0, np.pi, 0.0])
+        )
         self._all_fast = bool(fast.all())
 
     def __setstate__(self, state: dict[str, Any]) -> None:

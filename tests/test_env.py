@@ -66,7 +66,7 @@ def same_infos(a: dict[str, Any], b: dict[str, Any]) -> bool:
 
 # ---------------------------------------------------------------------------- API checkers
 @pytest.mark.parametrize("obs_mode", ["state", "sensors"])
-@pytest.mark.parametrize("task", ["balance", "hanging"])
+@pytest.mark.parametrize("task", ["balance", "hanging", "swingup"])
 def test_gymnasium_and_sb3_checkers_pass_without_warnings(obs_mode: str, task: str) -> None:
     # Through gym.make so that the env has a spec and gymnasium also checks both render modes.
     env = gym.make(ENV_ID, obs_mode=obs_mode, task=task)
@@ -396,8 +396,8 @@ def test_balance_terminates_when_theta2_passes_the_limit() -> None:
     assert abs(info["state"][2]) == pytest.approx(0.3, abs=0.01)
 
 
-@pytest.mark.parametrize("task", ["balance", "hanging"])
-def test_arm_travel_terminates_both_tasks(task: str) -> None:
+@pytest.mark.parametrize("task", ["balance", "hanging", "swingup"])
+def test_arm_travel_terminates_every_task(task: str) -> None:
     # theta2_limit = π: the wrapped θ2 never passes it, so only the arm can end the episode.
     env = make(task=task, sensors="ideal", params=PlantParams(arm_travel=1.0), theta2_limit=math.pi)
     theta2 = 0.0 if task == "balance" else math.pi

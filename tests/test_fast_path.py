@@ -54,6 +54,13 @@ _ROLLOUT = textwrap.dedent(
     for t in range(150):
         o, r, te, tr, info = vec.step(rng.uniform(-4, 4, size=(3, 1)))
         vrows.append(np.column_stack([o, r, te, tr, info["sigma"], info["state"]]))
+    # The swing-up task: hanging starts drawn in the batch kernel's autoresets.
+    sw = gym.make_vec("RotaryPendulumExtensible-v0", num_envs=2, task="swingup",
+                      vectorization_mode="vector_entry_point", max_episode_steps=40)
+    sobs, _ = sw.reset(seed=2)
+    for t in range(100):
+        o, r, te, tr, info = sw.step(rng.uniform(-4, 4, size=(2, 1)))
+        vrows.append(np.column_stack([o, r, te, tr, info["state"]]))
     np.savez(sys.argv[1], single=np.array(rows), vector=np.concatenate(
         [v.reshape(-1) for v in vrows]))
     """
@@ -83,7 +90,7 @@ def _task_reference(
     cfg_args: tuple, prev: tuple[float, float], m: tuple[float, float, float, float], u: float
 ) -> tuple[np.ndarray, float, bool]:
     """The observation, reward and termination of the env's manual, in plain Python."""
-    dt, (w1, w2, wi), limit, travel, balance, state_obs = cfg_args
+    dt, (w1, w2, wi), limit, travel, task, state_obs = cfg_args
 
     def wrap(a: float) -> float:
         return (a + math.pi) % (2.0 * math.pi) - math.pi
@@ -92,18 +99,18 @@ def _task_reference(
     r1 = (th1 - prev[0]) / dt
     r2 = wrap(th2 - prev[1]) / dt
     obs = np.array([th1, r1, th2, r2, d, i] if state_obs else [th1, th2, i, d], dtype=np.float32)
-    dev = th2 if balance else wrap(th2 - math.pi)
+    dev = wrap(th2 - math.pi) if task == "hanging" else th2
     cost = w1 * th1 * th1 + w2 * dev * dev + wi * u * u
     rew = dt * (2.0 - min(cost, 1.0))
-    term = abs(th1) > travel or (balance and abs(th2) > limit)
+    term = abs(th1) > travel or (task == "balance" and abs(th2) > limit)
     return obs, rew, term
 
 
-@pytest.mark.parametrize("balance", [True, False])
+@pytest.mark.parametrize("task", ["balance", "hanging", "swingup"])
 @pytest.mark.parametrize("state_obs", [True, False])
-def test_task_kernels_equal_the_manual(balance: bool, state_obs: bool) -> None:
+def test_task_kernels_equal_the_manual(task: str, state_obs: bool) -> None:
     rng = np.random.default_rng(10)
-    cfg_args = (2e-3, (0.01, 1.0, 0.01), 0.5, math.pi, balance, state_obs)
+    cfg_args = (2e-3, (0.01, 1.0, 0.01), 0.5, math.pi, task, state_obs)
     cfg = task_config(*cfg_args)
     obs = np.zeros(6 if state_obs else 4, dtype=np.float32)
     n_term = 0

@@ -98,15 +98,20 @@ def test_make_vec_builds_the_vector_env() -> None:
     assert rew.shape == term.shape == trunc.shape == (N,)
 
 
-def test_vector_env_equals_single_envs_with_autoreset() -> None:
-    # A held current topples envs 0 and 2 (termination); small random currents leave envs 1
-    # and 3 up until the short horizon truncates them, so both autoreset paths run.
-    steps, horizon = 900, 250
-    vec = _make_vec(extension=EXTENSIONS, max_episode_steps=horizon)
-    singles = [gym.make(ENV_ID, extension=e, max_episode_steps=horizon) for e in EXTENSIONS]
+@pytest.mark.parametrize("task", ["balance", "swingup"])
+def test_vector_env_equals_single_envs_with_autoreset(task: str) -> None:
+    # A held current topples envs 0 and 2 (balance) or turns their arm past its travel
+    # (swingup), both terminations; small random currents leave envs 1 and 3 going until the
+    # short horizon truncates them, so both autoreset paths run (swingup: the hanging start
+    # with its four draws, in the batch kernel).
+    steps, horizon = (900, 250) if task == "balance" else (1200, 400)
+    vec = _make_vec(extension=EXTENSIONS, max_episode_steps=horizon, task=task)
+    singles = [gym.make(ENV_ID, extension=e, max_episode_steps=horizon, task=task)
+               for e in EXTENSIONS]
     actions = np.random.default_rng(1).uniform(-0.2, 0.2, size=(steps, N, 1)).astype(np.float32)
-    actions[:, 0] += 4.0
-    actions[:, 2] -= 3.0
+    scale = 1.0 if task == "balance" else 2.0
+    actions[:, 0] += 4.0 * scale
+    actions[:, 2] -= 3.0 * scale
     n_term, n_trunc = _run_against_singles(vec, singles, 7, None, [None] * N, actions)
     assert n_term >= 3 and n_trunc >= 3
 
@@ -147,13 +152,15 @@ def test_sensors_mode_and_hanging_task_over_many_steps() -> None:
     assert n_term == n_trunc == 0
 
 
-def test_batched_autoreset_matches_single_envs_hanging_and_delayed() -> None:
-    # Autoresets of the hanging task (a fixed initial state, no draw) with one-sample-delayed
-    # sensors given to the constructor, reset inside the batch kernel; the random_steps
-    # profile, which draws at every reset, keeps its single-env reset.
+@pytest.mark.parametrize("task", ["hanging", "swingup"])
+def test_batched_autoreset_matches_single_envs_hanging_and_delayed(task: str) -> None:
+    # Autoresets of the hanging task (a fixed initial state, no draw) and of the swing-up task
+    # (hanging plus four draws) with one-sample-delayed sensors given to the constructor,
+    # reset inside the batch kernel; the random_steps profile, which draws at every reset,
+    # keeps its single-env reset.
     from rip_env.params import SensorParams
 
-    kwargs: dict[str, Any] = {"task": "hanging", "sensors": SensorParams(delay_samples=1)}
+    kwargs: dict[str, Any] = {"task": task, "sensors": SensorParams(delay_samples=1)}
     vec = _make_vec(extension=EXTENSIONS, max_episode_steps=30, **kwargs)
     assert vec._fast_reset.tolist() == [True, True, True, False]
     singles = [gym.make(ENV_ID, extension=e, max_episode_steps=30, **kwargs) for e in EXTENSIONS]
@@ -164,7 +171,8 @@ def test_batched_autoreset_matches_single_envs_hanging_and_delayed() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{}, {"control_dt": 2e-3, "physics_dt": 5e-4, "obs_mode": "sensors", "theta2_limit": 0.3}],
+    [{}, {"control_dt": 2e-3, "physics_dt": 5e-4, "obs_mode": "sensors", "theta2_limit": 0.3},
+     {"task": "swingup", "obs_mode": "sensors"}],
 )
 def test_vector_env_equals_gymnasium_sync_vector_env(kwargs: dict[str, Any]) -> None:
     # Gymnasium's SyncVectorEnv over single envs is an independent implementation of the
