@@ -23,6 +23,7 @@ AGENTS: dict[str, str] = {
     "fixed-lqr": "agents.fixed_lqr:make",
     "self-tuning": "agents.self_tuning:make",
     "oracle-lqr": "agents.oracle:make",
+    "swingup-fixed-lqr": "agents.swingup_agent:make",
     "ppo": "agents.policy:make_ppo",
     "sac": "agents.policy:make_sac",
 }

@@ -1,0 +1,109 @@
+"""The ``balance`` stage with a miss test: u = −F x̂ on the shared estimate, and an event
+when the pendulum leaves the region the gain is trusted in.
+
+Per sample, in one compiled call: the estimator update (``agents.state_estimator``, upright
+reference, the same arrays the swing-up stage updates, so a switch restarts no filter), the
+command u = sat(−F x̂) [A] at ±i_max, and the miss test |θ2| > ``miss_theta2`` (x̂'s θ2,
+wrapped to [-π, π)), which raises ``EV_MISSED``. The stage never switches: the supervisor
+(``agents.swingup_agent``) does. The entry point is source-stamped (``rip_env.jitcache``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from agents import filters, state_estimator
+from agents.state_estimator import StateEstimator, estimator_step
+from agents.swingup import EV_MISSED, EV_NONE, checked_real
+from rip_env.errors import InvalidOptionError
+from rip_env.jitcache import source_stamp
+
+# Configuration vector: [F (4), i_max A, miss_theta2 rad]; state: [event].
+B_GAIN, B_IMAX, B_MISS = 0, 4, 5
+N_BALANCE_CFG = 6
+
+
+@dataclass(frozen=True)
+class BalanceConfig:
+    """Constants of the balance stage's miss test."""
+
+    miss_theta2: float = 0.8
+    """|θ2| [rad] from upright beyond which the catch counts as missed (raises ``missed``)."""
+
+    def __post_init__(self) -> None:
+        checked_real("BalanceConfig.miss_theta2", self.miss_theta2, low=0.0, low_open=True, high=math.pi)
+
+
+def _entry_points(stamp: str) -> Any:
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def balance_step(
+        cfg: NDArray[np.float64], st: NDArray[np.float64], fb: NDArray[np.float64],
+        es: NDArray[np.float64], io: NDArray[np.float64], xhat: NDArray[np.float64],
+        th1: float, th2: float,
+    ) -> float:
+        """Estimator update from θ1, θ2 [rad], u = sat(−F x̂) [A], miss test into st[0]."""
+        stamp  # noqa: B018  (part of numba's cache key)
+        estimator_step(fb, es, io, th1, th2, 0.0, xhat)
+        u = -(cfg[0] * xhat[0] + cfg[1] * xhat[1] + cfg[2] * xhat[2] + cfg[3] * xhat[3])
+        st[0] = EV_MISSED if abs(xhat[2]) > cfg[B_MISS] else EV_NONE
+        i_max = cfg[B_IMAX]
+        return min(max(u, -i_max), i_max)
+
+    return balance_step
+
+
+balance_step = _entry_points(source_stamp(filters, state_estimator))
+
+
+class BalanceStage:
+    """Fixed-gain balance with a miss event (module docstring).
+
+    Parameters
+    ----------
+    gain
+        F (4,) for u = −F x̂, x̂ = [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s].
+    i_max
+        Current limit [A].
+    config
+        ``BalanceConfig``.
+    """
+
+    events = (EV_MISSED,)
+    """The events this stage can raise."""
+
+    def __init__(self, gain: ArrayLike, i_max: float, config: BalanceConfig | None = None) -> None:
+        f = np.asarray(gain, dtype=np.float64).reshape(-1)
+        if f.shape != (4,) or not np.all(np.isfinite(f)):
+            raise InvalidOptionError(f"gain: expected 4 finite numbers, found {gain!r}")
+        if config is None:
+            config = BalanceConfig()
+        if not isinstance(config, BalanceConfig):
+            raise InvalidOptionError(f"config: expected a BalanceConfig, found {config!r}")
+        self.config = config
+        self.cfg = np.zeros(N_BALANCE_CFG)
+        self.cfg[B_GAIN:B_GAIN + 4] = f
+        self.cfg[B_IMAX] = checked_real("i_max", i_max, low=0.0, low_open=True)
+        self.cfg[B_MISS] = config.miss_theta2
+        self.st = np.zeros(1)
+
+    @property
+    def gain(self) -> NDArray[np.float64]:
+        """F (4,), a view: writing it changes the gain the kernel uses."""
+        return self.cfg[B_GAIN:B_GAIN + 4]
+
+    def reset(self) -> None:
+        self.st[:] = 0.0
+
+    def step(self, est: StateEstimator, th1: float, th2: float) -> float:
+        """One sample: the command [A]; ``event`` is then ``EV_MISSED`` or ``EV_NONE``."""
+        return balance_step(self.cfg, self.st, est.fb, est.es, est.io, est.xhat, th1, th2)
+
+    @property
+    def event(self) -> int:
+        return int(self.st[0])
