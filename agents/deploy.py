@@ -216,7 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--port", required=True, help="serial_for_url URL: /dev/ttyACM0, /dev/pts/N, socket://127.0.0.1:PORT")
     ap.add_argument("--seconds", type=float, default=30.0, help="how long to run [s] (default 30)")
     ap.add_argument("--obs-mode", default="sensors", choices=("sensors", "state"))
-    ap.add_argument("--task", default="balance", choices=("balance", "hanging"))
+    ap.add_argument("--task", default="balance", choices=("balance", "hanging", "swingup"))
     ap.add_argument("--control-dt", type=float, default=1e-3, help="control period [s] (default 1e-3)")
     ap.add_argument("--place", default="operator", choices=("operator", "emulator"),
                     help="how reset gets the pendulum upright ('emulator' only with --test-commands)")

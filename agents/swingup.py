@@ -31,9 +31,11 @@ amplitude a·T0²/32), so the arm's excursion does not grow with the extension, 
 T0 (1.25 s at d = 0, 1.88 s at 0.6 m). The arm guard fades out pumping that would carry the
 arm outward beyond arm_soft; the PD term centres the arm: its natural frequency √arm_kp
 (default 1.5 rad/s) is below the pendulum's ω0 (3.3–5 rad/s), so it removes the drift of the
-pumping without cancelling it. E0 slightly above 0 (default 0.02·E_gap) brings the pendulum
-over the top with a little speed despite the losses the PD and the pendulum's friction
-cause; the catch happens on the way.
+pumping without cancelling it. E0 slightly above 0 (default 0.06·E_gap) brings the pendulum
+over the top with a little speed despite the losses the PD and the pendulum's friction cause
+and despite a model error: where the true σ3/σ2 exceeds the model's by 1–3 %, E0 = 0.02·E_gap
+left the pendulum turning back at |θ2| = 0.26–0.36 rad, outside the catch window (3 of 10
+plants of the benchmark family); the catch happens on the way over.
 
 The acceleration reference becomes a current through the model's inverse dynamics (both rows
 of (1)–(3), the pendulum's reaction included, at constant extension):
@@ -119,7 +121,7 @@ class SwingUpConfig:
     """Smallest |direction| of the pumping, with sgn(0) = +1: the kick from rest."""
     energy_gain: float = 20.0
     """Dimensionless k of sat(k·(E0 − E2)/E_gap): full pumping until within 1/k of the target."""
-    energy_target: float = 0.02
+    energy_target: float = 0.06
     """E0 / E_gap: the energy aimed at, 0 = the upright at rest (> 0 overshoots)."""
     arm_kp: float = 2.25
     """Arm centring stiffness [1/s²] (natural frequency √arm_kp rad/s)."""

@@ -27,12 +27,30 @@ from agents.fixed_lqr import Q_PAPER, R_PAPER, FixedLQR
 from agents.lqr import _lqr_kernel
 from agents.oracle import OracleLQR
 from agents.self_tuning import SelfTuningLQR
+from agents.swingup_agent import SwingUpFixedLQR
 from rip_env.linear import linear_matrices
 from rip_env.params import TABLE1_SIGMA
 
 def _record(n: int) -> np.ndarray:
     env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", max_episode_steps=10**7)
     agent = SelfTuningLQR(obs_mode="sensors", start_estimation=True, auto_redesign=False)
+    obs, _ = env.reset(seed=0)
+    out = np.empty((n, 4), dtype=np.float32)
+    for k in range(n):
+        out[k] = obs
+        a, _ = agent.predict(obs)
+        obs, _, term, _, _ = env.step(a)
+        if term:
+            obs, _ = env.reset()
+            agent.reset()
+    env.close()
+    return out
+
+
+def _record_swingup(n: int) -> np.ndarray:
+    """Observations of a swing-up from hanging (``task="swingup"``, the first ~3.7 s swing)."""
+    env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", task="swingup", max_episode_steps=10**7)
+    agent = SwingUpFixedLQR(obs_mode="sensors")
     obs, _ = env.reset(seed=0)
     out = np.empty((n, 4), dtype=np.float32)
     for k in range(n):
@@ -81,6 +99,9 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             lambda: SelfTuningLQR(obs_mode="sensors"), obs, repeats), note="no estimation window"),
         _row("FixedLQR.predict", _time_predict(lambda: FixedLQR(obs_mode="sensors"), obs, repeats)),
         _row("OracleLQR.predict", _time_predict(lambda: OracleLQR(obs_mode="sensors"), obs, repeats)),
+        _row("SwingUpFixedLQR.predict (swing-up)", _time_predict(
+            lambda: SwingUpFixedLQR(obs_mode="sensors"), _record_swingup(min(n, 3000)), repeats),
+            target="median ≤ 10 µs", note="energy pumping + catch test, from hanging"),
     ]
     a, b = linear_matrices(TABLE1_SIGMA, 0.435, 9.81)
     f = np.zeros((1, 4))
