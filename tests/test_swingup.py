@@ -356,3 +356,33 @@ def test_bad_balance_config_raises() -> None:
         BalanceConfig(miss_theta2=0.0)
     with pytest.raises(InvalidOptionError, match=r"config: expected a BalanceConfig"):
         BalanceStage(np.zeros(4), 10.0, config=0.8)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("obs_mode", ["state", "sensors"])
+def test_protocol_and_bad_observations(obs_mode: str) -> None:
+    from agents.base import Agent, InvalidObservationError
+
+    agent = make_agent("swingup-fixed-lqr", obs_mode=obs_mode)
+    assert isinstance(agent, Agent)
+    dim = 6 if obs_mode == "state" else 4
+    a, state = agent.predict(np.zeros(dim, dtype=np.float32))
+    assert a.shape == (1,) and a.dtype == np.float32 and state is None
+    with pytest.raises(InvalidObservationError, match=rf"expected shape \({dim},\)"):
+        agent.predict(np.zeros(dim + 1))
+    with pytest.raises(InvalidObservationError, match="expected finite"):
+        agent.predict(np.full(dim, np.nan))
+
+
+def test_sb3_evaluate_policy_on_a_swingup_vec_env() -> None:
+    # Two envs through SB3's VecEnv: one agent copy per env (PerEnvAgent), episode starts reset
+    # them. Swinging up in ~4 s and balancing earns well above a hanging pendulum's 1/s.
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    venv = make_vec_env(ENV_ID, n_envs=2, seed=0,
+                        env_kwargs={"obs_mode": "sensors", "task": "swingup", "max_episode_steps": 7000})
+    agent = make_agent("swingup-fixed-lqr", obs_mode="sensors")
+    rewards, lengths = evaluate_policy(agent, venv, n_eval_episodes=2, deterministic=True,
+                                       return_episode_rewards=True)
+    assert lengths == [7000, 7000]
+    assert min(rewards) > 7.0 * 1.35
