@@ -386,3 +386,33 @@ def test_sb3_evaluate_policy_on_a_swingup_vec_env() -> None:
                                        return_episode_rewards=True)
     assert lengths == [7000, 7000]
     assert min(rewards) > 7.0 * 1.35
+
+
+@pytest.mark.parametrize("which", ["swing_up", "balance"])
+def test_stage_contract(which: str) -> None:
+    # Every stage: compiled equals py_func, a finite command within ±i_max, only its declared
+    # events, over a scripted random walk of the measured angles.
+    from agents.balance_stage import balance_step
+    from agents.fixed_lqr import design_gain
+    from agents.state_estimator import StateEstimator
+
+    p = PlantParams()
+    if which == "swing_up":
+        stage: Any = SwingUpStage(model_coefficients(p), p.current_max)
+        kernel, extra = swingup_step, (0.3,)
+    else:
+        stage = BalanceStage(design_gain(sigma(p, 0.0), p.arm_length, p.gravity), p.current_max)
+        kernel, extra = balance_step, ()
+    e1, e2 = StateEstimator(), StateEstimator()
+    st2 = stage.st.copy()
+    rng = np.random.default_rng(2)
+    th1, th2 = 0.0, rng.uniform(-math.pi, math.pi)
+    seen = set()
+    for _ in range(400):
+        th1 += rng.normal(0, 0.02)
+        th2 = (th2 + rng.normal(0, 0.05) + math.pi) % (2 * math.pi) - math.pi
+        a = kernel(stage.cfg, stage.st, e1.fb, e1.es, e1.io, e1.xhat, th1, th2, *extra)
+        b = kernel.py_func(stage.cfg, st2, e2.fb, e2.es, e2.io, e2.xhat, th1, th2, *extra)
+        assert a == b and math.isfinite(a) and abs(a) <= p.current_max
+        seen.add(int(stage.st[0]))
+    assert seen <= {EV_NONE, *stage.events}
