@@ -416,3 +416,12 @@ def test_stage_contract(which: str) -> None:
         assert a == b and math.isfinite(a) and abs(a) <= p.current_max
         seen.add(int(stage.st[0]))
     assert seen <= {EV_NONE, *stage.events}
+
+
+def test_phase_table_matches_the_docs() -> None:
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "agents.md").read_text(encoding="utf-8")
+    rows = re.findall(r"^\| `(\w+)` \| `(\w+)` \| `(\w+)` \|$", text, flags=re.M)
+    assert {(p, e): t for p, e, t in rows} == TRANSITIONS
