@@ -18,20 +18,29 @@ frame                 direction  content
                                  status flags, fault code, response time, device counters
 ``Command``           host→dev   sequence, telemetry it answers, current and extension
                                  setpoints, mode (disable / enable / e-stop / clear)
-``EmulatorCommand``       host→dev   test only (emulator with ``--test-commands``): place the
+``Busy``              dev→host   magic, version, device id: refusal of a second host (then the
+                                 device closes that connection)
+``EmulatorCommand``   host→dev   test only (emulator with ``--test-commands``): place the
                                  pendulum, reboot, press the e-stop button
 ====================  =========  ===============================================================
+
+Every float field must be finite: ``parse`` refuses a frame with a NaN or an infinity in any
+of its float fields (``NonFiniteFieldError``, a ``MalformedFrameError``), so neither side ever
+takes such a value for a setpoint, a measurement or a limit.
+
+Sequence numbers are u32 and wrap (after 49.7 days at 1 kHz); compare them with ``seq_diff``.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 import struct
 from typing import NamedTuple, Union
 
-PROTOCOL_VERSION: tuple[int, int] = (1, 0)
-"""(major, minor). Hosts and devices must agree on the major; minors only add fields at the
-end of a frame or new frame types, so a host accepts any minor."""
+PROTOCOL_VERSION: tuple[int, int] = (1, 1)
+"""(major, minor); 1.1 added the BUSY frame. Hosts and devices must agree on the major;
+minors only add fields at the end of a frame or new frame types, so a host accepts any minor."""
 
 MAGIC = b"RIPX"
 """Identifies this protocol in both handshake frames."""
@@ -42,6 +51,7 @@ class FrameType(enum.IntEnum):
 
     HELLO = 0x01
     TELEMETRY = 0x02
+    BUSY = 0x03
     HELLO_REQUEST = 0x81
     COMMAND = 0x82
     EMULATOR = 0x90
@@ -206,6 +216,17 @@ class Command(NamedTuple):
     """``Mode``."""
 
 
+class Busy(NamedTuple):
+    """Device → host: this device already serves another host (sent to a second TCP client,
+    which the device then disconnects)."""
+
+    magic: bytes
+    version_major: int
+    version_minor: int
+    device_id: bytes
+    """16 bytes, NUL padded."""
+
+
 class EmulatorCommand(NamedTuple):
     """Host → device, test only."""
 
@@ -217,13 +238,14 @@ class EmulatorCommand(NamedTuple):
     """d [m] for PLACE."""
 
 
-Frame = Union[HelloRequest, Hello, Telemetry, Command, EmulatorCommand]
+Frame = Union[HelloRequest, Hello, Telemetry, Busy, Command, EmulatorCommand]
 
 _HELLO_REQUEST = struct.Struct("<B4sBB")
 _HELLO = struct.Struct("<B4sBBHI16sIIddddd")
 _TELEMETRY = struct.Struct("<BIHQiifffIHBHHHH")
 _COMMAND = struct.Struct("<BIIffB")
 _EMULATOR = struct.Struct("<BBddddd")
+_BUSY = struct.Struct("<B4sBB16s")
 
 FRAME_SIZES: dict[int, int] = {
     FrameType.HELLO_REQUEST: _HELLO_REQUEST.size,
@@ -231,14 +253,46 @@ FRAME_SIZES: dict[int, int] = {
     FrameType.TELEMETRY: _TELEMETRY.size,
     FrameType.COMMAND: _COMMAND.size,
     FrameType.EMULATOR: _EMULATOR.size,
+    FrameType.BUSY: _BUSY.size,
 }
 """Payload size [bytes] of each frame type (type byte included)."""
 
+FLOAT_FIELDS: dict[int, tuple[str, ...]] = {
+    FrameType.HELLO: ("current_limit", "arm_travel", "stroke", "sample_rate", "watchdog_timeout"),
+    FrameType.TELEMETRY: ("current", "extension", "setpoint"),
+    FrameType.COMMAND: ("current", "extension"),
+    FrameType.EMULATOR: ("state[0]", "state[1]", "state[2]", "state[3]", "extension"),
+}
+"""The float fields of each frame type, in wire order (HELLO_REQUEST and BUSY have none)."""
+
 MAX_PAYLOAD = max(FRAME_SIZES.values())
+
+SEQ_MODULUS = 1 << 32
+"""Sequence numbers (telemetry seq and ack, command seq and answers) are taken modulo this."""
+
+
+def seq_diff(a: int, b: int) -> int:
+    """``a − b`` for u32 sequence numbers that wrap: in [−2³¹, 2³¹), so that 0 follows
+    2³² − 1 (serial number arithmetic, RFC 1982)."""
+    return ((a - b + (1 << 31)) & 0xFFFFFFFF) - (1 << 31)
 
 
 class MalformedFrameError(ValueError):
-    """A payload whose CRC was good has an unknown type or the wrong length."""
+    """A payload whose CRC was good has an unknown type or the wrong length (or bad content)."""
+
+
+class NonFiniteFieldError(MalformedFrameError):
+    """A payload whose CRC was good carries NaN or an infinity in a float field."""
+
+    def __init__(self, frame_type: int, fields: tuple[str, ...], values: tuple[float, ...]) -> None:
+        shown = ", ".join(f"{n}={v!r}" for n, v in zip(fields, values))
+        super().__init__(
+            f"frame type 0x{frame_type:02x}: expected finite float fields, found {shown}"
+        )
+        self.frame_type = frame_type
+        """``FrameType`` of the refused frame."""
+        self.fields = fields
+        """Names of the non-finite fields (``FLOAT_FIELDS``)."""
 
 
 def pack_hello_request(version: tuple[int, int] = PROTOCOL_VERSION) -> bytes:
@@ -272,11 +326,26 @@ def pack_emulator(t: EmulatorCommand) -> bytes:
     return _EMULATOR.pack(FrameType.EMULATOR, t.op, *t.state, t.extension)
 
 
+def pack_busy(b: Busy) -> bytes:
+    """Payload of a ``Busy`` frame."""
+    return _BUSY.pack(FrameType.BUSY, *b)
+
+
+def _finite(kind: int, values: tuple[float, ...]) -> None:
+    if all(map(math.isfinite, values)):
+        return
+    names = FLOAT_FIELDS[kind]
+    bad = tuple(i for i, v in enumerate(values) if not math.isfinite(v))
+    raise NonFiniteFieldError(kind, tuple(names[i] for i in bad), tuple(values[i] for i in bad))
+
+
 def parse(payload: bytes) -> Frame:
     """The frame a CRC-checked payload holds.
 
     Raises
     ------
+    NonFiniteFieldError
+        A float field is NaN or infinite (checked before anything else of the content).
     MalformedFrameError
         Unknown frame type, wrong length for the type, bad magic or an unknown mode/op.
     """
@@ -291,14 +360,18 @@ def parse(payload: bytes) -> Frame:
             f"frame type 0x{kind:02x}: expected {size} bytes, found {len(payload)}"
         )
     if kind == FrameType.TELEMETRY:
-        return Telemetry._make(_TELEMETRY.unpack(payload)[1:])
+        t = Telemetry._make(_TELEMETRY.unpack(payload)[1:])
+        _finite(kind, (t.current, t.extension, t.setpoint))
+        return t
     if kind == FrameType.COMMAND:
         c = Command._make(_COMMAND.unpack(payload)[1:])
+        _finite(kind, (c.current, c.extension))
         if c.mode not in _MODES:
             raise MalformedFrameError(f"command mode: expected one of {sorted(_MODES)}, found {c.mode}")
         return c
     if kind == FrameType.HELLO:
         h = Hello._make(_HELLO.unpack(payload)[1:])
+        _finite(kind, h[-5:])
         if h.magic != MAGIC:
             raise MalformedFrameError(f"hello magic: expected {MAGIC!r}, found {h.magic!r}")
         return h
@@ -307,10 +380,16 @@ def parse(payload: bytes) -> Frame:
         if r.magic != MAGIC:
             raise MalformedFrameError(f"hello request magic: expected {MAGIC!r}, found {r.magic!r}")
         return r
-    _, op, a, b, c2, d, ext = _EMULATOR.unpack(payload)
+    if kind == FrameType.BUSY:
+        b = Busy._make(_BUSY.unpack(payload)[1:])
+        if b.magic != MAGIC:
+            raise MalformedFrameError(f"busy magic: expected {MAGIC!r}, found {b.magic!r}")
+        return b
+    _, op, a, b2, c2, d, ext = _EMULATOR.unpack(payload)
+    _finite(kind, (a, b2, c2, d, ext))
     if op not in _OPS:
         raise MalformedFrameError(f"test op: expected one of {sorted(_OPS)}, found {op}")
-    return EmulatorCommand(op, (a, b, c2, d), ext)
+    return EmulatorCommand(op, (a, b2, c2, d), ext)
 
 
 _MODES = frozenset(int(m) for m in Mode)
