@@ -1,7 +1,7 @@
 """Device emulator: the firmware of the pendulum controller, in real time, on a pty or TCP.
 
 ``python -m rip_env.hardware.emulator [--tcp PORT | --pty] [--rate HZ] [--watchdog-ms MS]
-[--test-commands] [--seed N]`` prints one line ``RIP-EMULATOR READY url=<url>`` (the url to give
+[--plant plant.json] [--test-commands] [--seed N]`` prints one line ``RIP-EMULATOR READY url=<url>`` (the url to give
 the bridge: ``socket://127.0.0.1:PORT`` or ``/dev/pts/N``) and then runs until SIGTERM or
 SIGINT. SIGUSR1 presses the e-stop button.
 
@@ -22,13 +22,20 @@ fault is latched; the watchdog latches WATCHDOG and cuts the motor when no valid
 arrived for ``watchdog_timeout`` while enabled; |θ1| beyond the arm travel latches ARM_LIMIT;
 the e-stop (commanded or the button) latches ESTOP. Latched faults clear only with a CLEAR
 command (the motor stays off until a later ENABLE). A host that disconnects (TCP) leaves the
-motor off.
+motor off. A frame with a NaN or infinite float field (COMMAND, PLACE) is a protocol error:
+discarded whole, counted as an rx error (and in ``Device.non_finite``), flagged RX_ERROR; the
+previous command holds and the watchdog keeps counting. While one host is connected over TCP,
+any other connection gets a BUSY frame in answer to its first frame and is closed.
+
+``--plant plant.json`` emulates a rig that differs from nominal: a JSON object of
+``rip_env.params.PlantParams`` fields, applied to the defaults with ``PlantParams.replace``.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import json
 import math
 import os
 import select
@@ -44,7 +51,7 @@ from typing import Any
 import numpy as np
 
 from rip_env.backends.sim import SimBackend
-from rip_env.errors import InvalidOptionError
+from rip_env.errors import InvalidOptionError, InvalidParameterError
 from rip_env.hardware import protocol as P
 from rip_env.hardware.framing import StreamDecoder, encode_frame
 from rip_env.hardware.realtime import request_realtime
@@ -56,6 +63,12 @@ READY = "RIP-EMULATOR READY"
 _HANGING = np.array([0.0, 0.0, math.pi, 0.0])
 _MAX_PENDING = 1 << 16
 """Bytes of unsent telemetry kept for a slow reader [bytes]."""
+_PLACE_RATE_MAX = 100.0
+"""Largest |θ̇1|, |θ̇2| a PLACE may ask for [rad/s] (a hand does not spin a pendulum faster)."""
+_PLACE_THETA2_MAX = 4.0 * math.pi
+"""Largest |θ2| a PLACE may ask for [rad]."""
+_BUSY_WAIT = 2.0
+"""How long a refused second TCP client may stay connected without sending a frame [s]."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +138,10 @@ class Device:
         self.plant.step(0.0, 0.0)
         self.last = self.plant.reset(self._rng, _HANGING, 0.0)
         self.rx_errors = 0
+        self.non_finite = 0
+        """Frames refused for a NaN or infinite float field (also counted in ``rx_errors``)."""
+        self.busy_refusals = 0
+        """Second TCP clients answered with BUSY."""
         self.late_commands = 0
         self.deadline_misses = 0
         self.outbox: list[bytes] = []
@@ -160,6 +177,11 @@ class Device:
             self.config.sample_rate, self.config.watchdog_timeout,
         )
 
+    def busy(self) -> bytes:
+        """The BUSY payload this device sends to a host it cannot serve."""
+        v = self.config.protocol_version
+        return P.pack_busy(P.Busy(P.MAGIC, v[0], v[1], self.config.device_id.encode()[:16].ljust(16, b"\0")))
+
     def _latch(self, flag: P.Flag, fault: P.Fault) -> None:
         self.latched |= flag
         if self.fault == P.Fault.NONE:
@@ -176,6 +198,11 @@ class Device:
         """Act on one CRC-checked payload received at host-clock time ``now`` [s]."""
         try:
             frame = P.parse(payload)
+        except P.NonFiniteFieldError:
+            # Never a value: the frame is dropped whole, as a corrupt one is.
+            self.non_finite += 1
+            self._bad_frame()
+            return
         except P.MalformedFrameError:
             self._bad_frame()
             return
@@ -203,12 +230,12 @@ class Device:
         self._rx_error = True
 
     def _on_command(self, c: P.Command, now: float) -> None:
-        if self.command is not None and c.seq <= self.command.seq:
+        if self.command is not None and P.seq_diff(c.seq, self.command.seq) <= 0:
             # Duplicated or reordered on the way: the newer command already holds.
             return
         self.command = c
         self.command_sample = self.seq
-        if c.answers == self.seq - 1 and not self._answered:
+        if P.seq_diff(c.answers, self.seq - 1) == 0 and not self._answered:
             self._answered = True
             if self._sent_at is not None:
                 self._response_us = min(0xFFFF, max(0, round((now - self._sent_at) * 1e6)))
@@ -223,6 +250,12 @@ class Device:
             self._bad_frame()
             return
         if t.op == P.EmulatorOp.PLACE:
+            th1, w1, th2, w2 = t.state
+            if not (abs(th1) <= self.params.arm_travel and abs(th2) <= _PLACE_THETA2_MAX
+                    and abs(w1) <= _PLACE_RATE_MAX and abs(w2) <= _PLACE_RATE_MAX):
+                # Outside what a hand can place (and what the plant model integrates sanely).
+                self._bad_frame()
+                return
             ext = min(max(t.extension, 0.0), self.params.stroke)
             self.held = (np.array(t.state, dtype=float), ext)
         elif t.op == P.EmulatorOp.REBOOT:
@@ -317,6 +350,8 @@ class _Link:
         self.mode = mode
         self.client: socket.socket | None = None
         self.listener: socket.socket | None = None
+        self._waiting: list[tuple[socket.socket, float, StreamDecoder]] = []
+        """Refused second TCP clients, until their first frame (answered with BUSY)."""
         self._pending = b""
         self._slave = -1
         if mode == "pty":
@@ -330,7 +365,7 @@ class _Link:
             self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             self.listener.bind(("127.0.0.1", port))
-            self.listener.listen(1)
+            self.listener.listen(4)
             self.listener.setblocking(False)
             self.url = f"socket://127.0.0.1:{self.listener.getsockname()[1]}"
         else:
@@ -339,23 +374,34 @@ class _Link:
     def fds(self) -> list[Any]:
         if self.mode == "pty":
             return [self.master]
-        return [self.client] if self.client is not None else [self.listener]
+        fds: list[Any] = [self.listener, *(w[0] for w in self._waiting)]
+        if self.client is not None:
+            fds.append(self.client)
+        return fds
 
     def readable(self, ready: list[Any], device: Device) -> bytes:
-        """Bytes received (b"" if none); accepts a new TCP client."""
+        """Bytes received from the host (b"" if none); accepts a new TCP client, and refuses
+        any other with BUSY while one is connected."""
         if self.mode == "pty":
             try:
                 return os.read(self.master, 65536)
             except (BlockingIOError, InterruptedError):
                 return b""
-        if self.client is None:
+        if self.listener in ready:
             try:
                 conn, _ = self.listener.accept()  # type: ignore[union-attr]
             except (BlockingIOError, InterruptedError):
-                return b""
-            conn.setblocking(False)
-            conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self.client = conn
+                conn = None
+            if conn is not None:
+                conn.setblocking(False)
+                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                if self.client is None:
+                    self.client = conn
+                else:
+                    self._waiting.append((conn, time.perf_counter(), StreamDecoder()))
+        if self._waiting:
+            self._refuse(ready, device)
+        if self.client is None or self.client not in ready:
             return b""
         try:
             data = self.client.recv(65536)
@@ -366,6 +412,39 @@ class _Link:
         if not data:
             self.drop(device)
         return data
+
+    def _refuse(self, ready: list[Any], device: Device) -> None:
+        """Answer each waiting second client's first frame with BUSY and close it.
+
+        The answer waits for the client's first frame (its HELLO_REQUEST) rather than going out
+        at accept, so that a host that discards stale input right after opening the port does
+        not discard it; a client that sends nothing is closed after ``_BUSY_WAIT``.
+        """
+        now = time.perf_counter()
+        keep = []
+        for conn, since, decoder in self._waiting:
+            done = now - since > _BUSY_WAIT
+            if conn in ready:
+                try:
+                    data = conn.recv(4096)
+                except (BlockingIOError, InterruptedError):
+                    data = None
+                except OSError:
+                    data = b""
+                if data == b"":
+                    done = True
+                elif data and decoder.feed(data):
+                    try:
+                        conn.send(encode_frame(device.busy()))
+                        device.busy_refusals += 1
+                    except OSError:
+                        pass
+                    done = True
+            if done:
+                conn.close()
+            else:
+                keep.append((conn, since, decoder))
+        self._waiting = keep
 
     def drop(self, device: Device) -> None:
         self._pending = b""
@@ -396,6 +475,8 @@ class _Link:
         return n == len(data)
 
     def close(self) -> None:
+        for conn, _, _ in self._waiting:
+            conn.close()
         if self.client is not None:
             self.client.close()
         if self.listener is not None:
@@ -494,6 +575,9 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--spin-us", type=float, default=200.0,
                     help="busy-wait this long before each sample [µs] (default 200)")
     ap.add_argument("--seed", type=int, default=None, help="sensor noise seed")
+    ap.add_argument("--plant", default=None, metavar="PLANT.json",
+                    help="plant description: a JSON object of PlantParams fields that differ from "
+                         "the nominal (e.g. {\"base_mass\": 0.1, \"torque_constant\": 0.03})")
     ap.add_argument("--test-commands", action="store_true",
                     help="TESTS ONLY: honour commands that place the pendulum, reboot, press e-stop")
     ap.add_argument("--protocol-version", default=None, metavar="MAJOR.MINOR",
@@ -501,23 +585,51 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--realtime", action="store_true",
                     help="run under SCHED_FIFO (needs root or CAP_SYS_NICE; see rip_env.hardware.realtime)")
     ap.add_argument("--seconds", type=float, default=None, help="exit after this long")
-    return ap.parse_args(argv)
+    return ap.parse_args(argv), ap
+
+
+def load_plant(path: str) -> PlantParams:
+    """The ``PlantParams`` of a plant description file: a JSON object of field names and
+    values applied to the defaults. Raises ``InvalidOptionError`` naming the problem."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+    except OSError as e:
+        raise InvalidOptionError(f"--plant: expected a readable JSON file, found {path!r} ({e.strerror})") from e
+    try:
+        fields = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise InvalidOptionError(f"--plant {path}: expected JSON, found invalid JSON ({e})") from e
+    if not isinstance(fields, dict):
+        raise InvalidOptionError(
+            f"--plant {path}: expected a JSON object of PlantParams fields, found {type(fields).__name__} {fields!r}"
+        )
+    try:
+        return PlantParams().replace(**fields)
+    except InvalidParameterError as e:
+        raise InvalidOptionError(f"--plant {path}: {e}") from e
+    except TypeError as e:
+        raise InvalidOptionError(f"--plant {path}: {e}") from e
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m rip_env.hardware.emulator``."""
-    a = _parse_args(argv)
+    a, ap = _parse_args(argv)
     version = P.PROTOCOL_VERSION
-    if a.protocol_version is not None:
-        major, _, minor = a.protocol_version.partition(".")
-        if not (major.isdigit() and (minor.isdigit() or not minor)):
-            raise InvalidOptionError(f"--protocol-version: expected MAJOR.MINOR, found {a.protocol_version!r}")
-        version = (int(major), int(minor or 0))
-    config = DeviceConfig(
-        sample_rate=a.rate, watchdog_timeout=a.watchdog_ms * 1e-3, test_commands=a.test_commands,
-        protocol_version=version, seed=a.seed,
-    )
-    device = Device(config)
+    try:
+        if a.protocol_version is not None:
+            major, _, minor = a.protocol_version.partition(".")
+            if not (major.isdigit() and (minor.isdigit() or not minor)):
+                raise InvalidOptionError(f"--protocol-version: expected MAJOR.MINOR, found {a.protocol_version!r}")
+            version = (int(major), int(minor or 0))
+        params = load_plant(a.plant) if a.plant is not None else PlantParams()
+        config = DeviceConfig(
+            sample_rate=a.rate, watchdog_timeout=a.watchdog_ms * 1e-3, test_commands=a.test_commands,
+            protocol_version=version, seed=a.seed,
+        )
+    except InvalidOptionError as e:
+        ap.error(str(e))  # usage and the message on stderr, exit status 2
+    device = Device(config, params)
     if a.realtime:
         request_realtime()
     emu = Emulator(device, "pty" if a.pty else "tcp", a.tcp or 0, spin=a.spin_us * 1e-6)
@@ -532,7 +644,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"emulator: {emu.samples} samples, {device.deadline_misses} deadline misses, "
             f"{emu.resyncs} resyncs, {device.late_commands} late commands, "
-            f"{device.rx_errors} rx errors",
+            f"{device.rx_errors} rx errors ({device.non_finite} non-finite), "
+            f"{device.busy_refusals} busy refusals",
             file=sys.stderr, flush=True,
         )
     return 0
