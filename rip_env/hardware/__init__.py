@@ -9,7 +9,9 @@ module              concept
 ``emulator``        the device firmware over the simulated plant, in real time
 ``bridge``          ``HardwareBackend``, the env's backend (``docs/hardware.md``)
 ``log``             the per-step CSV log
-``faults``          a fault-injecting TCP proxy for tests
+``faults``          test support: the emulator process, a fault-injecting TCP proxy, and a
+                    scripted in-process device
+``corpus``          the seeded malformed-input corpus (tests)
 ``errors``          the exceptions of the bridge
 ==================  ===============================================================
 
@@ -18,6 +20,7 @@ Needs the ``hardware`` extra (``pip install rip-env[hardware]``: pyserial, cobs)
 
 from rip_env.hardware.errors import (
     BridgeClosedError,
+    DeviceBusyError,
     DeviceDisconnectedError,
     DeviceFaultError,
     DeviceResetError,
@@ -32,6 +35,7 @@ from rip_env.hardware.errors import (
 
 __all__ = [
     "BridgeClosedError",
+    "DeviceBusyError",
     "DeviceDisconnectedError",
     "DeviceFaultError",
     "DeviceResetError",

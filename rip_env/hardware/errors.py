@@ -38,6 +38,11 @@ class DeviceDisconnectedError(HardwareError, ConnectionError):
     """The port closed or failed (cable pulled, emulator gone)."""
 
 
+class DeviceBusyError(HardwareError, ConnectionError):
+    """The device (or serial port) is already in use by another host: a BUSY answer on TCP, or
+    a port another process holds open exclusively."""
+
+
 class DeviceFaultError(HardwareError):
     """The device latched a safety fault (watchdog, e-stop or arm limit) while enabled."""
 
@@ -54,7 +59,7 @@ class WatchdogTrippedError(DeviceFaultError):
 
 
 class EStopError(DeviceFaultError):
-    """The emergency stop is latched."""
+    """The emergency stop is latched (the button, or the host's ``estop()``)."""
 
 
 class BridgeClosedError(HardwareError):

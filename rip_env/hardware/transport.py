@@ -6,6 +6,16 @@ non-blocking (pyserial ``timeout=0``); ``read`` waits in ``select`` on the port'
 descriptor for at most its timeout and then takes everything available in one call, so a
 read never blocks longer than asked and never returns a byte at a time. pyserial errors are
 translated into ``DeviceDisconnectedError`` / ``DeviceTimeoutError``.
+
+A serial port or pty is opened exclusively (pyserial ``exclusive=True``: an advisory
+``flock`` on POSIX; Windows opens ports exclusively anyway), so a second host process gets
+``DeviceBusyError`` at once instead of silently sharing the stream. A TCP device refuses a
+second client itself (BUSY, ``docs/protocol.md``).
+
+``close`` of a ``socket://`` port does not use pyserial's, which sleeps 300 ms "to give the
+server time": it half-closes the connection after the last write, drains what the device
+still sends for at most ``SOCKET_LINGER`` until the device closes its side, and closes, so
+the device reads every byte written before close (the DISABLE of a shutdown) and then EOF.
 """
 
 from __future__ import annotations
@@ -16,9 +26,11 @@ import time
 
 import serial
 
-from rip_env.hardware.errors import DeviceDisconnectedError, DeviceTimeoutError
+from rip_env.hardware.errors import DeviceBusyError, DeviceDisconnectedError, DeviceTimeoutError
 
 _CHUNK = 65536
+SOCKET_LINGER = 0.005
+"""Longest ``close`` of a ``socket://`` port waits for the device to close its side [s]."""
 
 
 class Transport:
@@ -36,16 +48,24 @@ class Transport:
 
     def __init__(self, url: str, baudrate: int = 921_600, write_timeout: float = 0.05) -> None:
         self.url = url
+        self._socket_url = url.startswith("socket://")
         try:
             # Both timeouts 0 (non-blocking): the waits are ours, in select, with our deadlines.
             # pyserial's own write timeout also counts a stall after a complete write as a
-            # timeout, which a loaded machine turns into spurious failures.
-            self._port = serial.serial_for_url(url, baudrate=baudrate, timeout=0, write_timeout=0)
+            # timeout, which a loaded machine turns into spurious failures. ``exclusive`` is
+            # honoured by the POSIX serial class and ignored by URL handlers (socket://).
+            self._port = serial.serial_for_url(url, baudrate=baudrate, timeout=0, write_timeout=0,
+                                               exclusive=True)
         except (serial.SerialException, OSError, ValueError) as e:
+            if "exclusively lock" in str(e):
+                raise DeviceBusyError(
+                    f"could not open {url!r}: expected a port no other process holds, found it "
+                    f"locked by another host ({e})"
+                ) from e
             raise DeviceDisconnectedError(f"could not open {url!r}: expected a reachable port, found {e}") from e
         self._write_timeout = float(write_timeout)
         self._fd = self._port.fileno()
-        if url.startswith("socket://"):
+        if self._socket_url:
             # pyserial leaves Nagle's algorithm on; small frames would then wait for ACKs.
             # fromfd duplicates the descriptor, so closing the duplicate leaves the port open.
             s = socket.fromfd(self._fd, socket.AF_INET, socket.SOCK_STREAM)
@@ -93,20 +113,45 @@ class Transport:
             data = self._port.read(_CHUNK)
         except (serial.SerialException, OSError, ValueError) as e:
             raise DeviceDisconnectedError(f"{self.url}: expected a readable port, found {e}") from e
-        if not data and not self.url.startswith("socket://"):
+        if not data and not self._socket_url:
             # A tty that selects readable but gives nothing has hung up.
             raise DeviceDisconnectedError(f"{self.url}: expected data after select, found a hang-up")
         return data
 
     def close(self) -> None:
         """Close the port (idempotent; errors while closing are not raised)."""
-        # pyserial's socket handler skips close() when shutdown() fails (the peer is already
-        # gone), leaking the socket; close it ourselves afterwards (a no-op if it was closed).
         sock = getattr(self._port, "_socket", None)
+        if self._socket_url and isinstance(sock, socket.socket):
+            self._close_socket(sock)
+            return
         try:
             self._port.close()
         except (serial.SerialException, OSError):
             # Closing a port whose device vanished can fail; it is closed either way.
             pass
         if isinstance(sock, socket.socket):
+            # pyserial's socket handler skips close() when shutdown() fails (the peer is
+            # already gone), leaking the socket; close it ourselves (a no-op if closed).
             sock.close()
+
+    def _close_socket(self, sock: socket.socket) -> None:
+        # Half-close first: the device gets everything written so far, then EOF, and drops
+        # the session (motor off). Closing with unread input would send a reset instead, and
+        # a reset may overtake the last frames on their way, so drain until the device closes
+        # its side (loopback: well under a millisecond), at most SOCKET_LINGER.
+        try:
+            sock.shutdown(socket.SHUT_WR)
+            end = time.perf_counter() + SOCKET_LINGER
+            while True:
+                remaining = end - time.perf_counter()
+                if remaining <= 0.0:
+                    break
+                ready, _, _ = select.select([sock], [], [], remaining)
+                if ready and not sock.recv(_CHUNK):
+                    break
+        except OSError:
+            # The peer is gone already (reset, unreachable): nothing more to deliver.
+            pass
+        sock.close()
+        self._port._socket = None  # type: ignore[attr-defined]
+        self._port.is_open = False
