@@ -10,7 +10,20 @@ until that sample arrives. Faults are detected, counted in ``counters`` (and in 
 within ``timeout`` (table in ``docs/hardware.md``). Whatever ends a step or reset abnormally
 (an exception, KeyboardInterrupt) first commands zero current and DISABLE, writes a ``fault``
 row to the step log, flushes it and closes the port; the next ``reset()`` reopens the port and
-handshakes again. ``close()`` does the same without the fault row.
+handshakes again. ``close()`` does the same without the fault row. ``estop()`` is such a fault
+too: it commands the device's e-stop, writes the fault row, flushes and closes, and the next
+``step`` raises ``EStopError`` until ``reset()``.
+
+Everything the device sends is checked before use: a frame with a NaN or infinite float field
+is dropped and counted (``non_finite``); the HELLO's limits must be finite and positive, its
+sample rate and watchdog timeout in range, and the same after a reconnect as at construction
+(the env's spaces were built on them). Sequence numbers are compared modulo 2³² (they wrap after
+49.7 days at 1 kHz).
+
+Waiting for telemetry (``spin``): the bridge sleeps in ``select`` until ``spin`` before the next
+frame is due (from the device clock and the earliest arrivals seen), then polls the port
+without sleeping until it comes or is ``spin`` overdue, then sleeps again. The frame is then
+read as it arrives instead of a scheduler wake-up later. ``spin=0`` sleeps throughout.
 
 Reset procedure (``reset``)
 ---------------------------
@@ -42,11 +55,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from rip_env.backends.base import Measurement
+from rip_env.backends.base import Limits, Measurement
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.hardware import protocol as P
 from rip_env.hardware.errors import (
     BridgeClosedError,
+    DeviceBusyError,
     DeviceDisconnectedError,
     DeviceFaultError,
     DeviceResetError,
@@ -66,6 +80,16 @@ from rip_env.params import SensorParams
 PLACE_MODES = ("operator", "emulator")
 _EXTENSION_TOLERANCE = 2e-3
 _HISTORY = 1_000_000
+SPIN_DEFAULT = 2e-4
+"""Default ``spin`` margin [s]: the p99 oversleep of a 0.5 ms ``select`` timeout measured on the
+development VM under load (``python benchmarks/hardware_loopback.py --oversleep``; docs/hardware.md)."""
+SAMPLE_RATE_MAX = 100_000.0
+"""Largest sample rate a HELLO may announce [Hz]."""
+WATCHDOG_MAX = 10.0
+"""Longest watchdog timeout a HELLO may announce [s]."""
+_OFFSET_RISE = 0.02
+"""Fraction of a later-than-expected arrival the clock offset follows per frame (the earliest
+arrivals set it at once: they are the least delayed)."""
 
 
 @dataclass
@@ -81,7 +105,10 @@ class LinkCounters:
     oversize: int = 0
     """Runs of bytes without a delimiter longer than any frame."""
     malformed: int = 0
-    """CRC-valid payloads of an unknown type or the wrong length."""
+    """CRC-valid payloads of an unknown type or the wrong length (or of the wrong direction,
+    or a HELLO of another protocol major mid-session)."""
+    non_finite: int = 0
+    """CRC-valid frames with a NaN or infinite float field (discarded; not in ``malformed``)."""
     dropped: int = 0
     """Telemetry frames missing from the sequence (a gap; a reordered frame also counts here)."""
     duplicates: int = 0
@@ -105,7 +132,7 @@ class LinkCounters:
     disconnects: int = 0
     """Port failures (DeviceDisconnectedError)."""
     safety_faults: int = 0
-    """Latched device faults that raised (watchdog, e-stop) or refused ENABLE."""
+    """Latched device faults that raised (watchdog, e-stop) or refused ENABLE, and ``estop()``."""
     reconnects: int = 0
     """Ports reopened by ``reset`` after a fault."""
 
@@ -144,7 +171,12 @@ class HardwareBackend:
         under ``$RIP_ENV_LOG_DIR`` or the system temp directory; ``None`` disables the log.
     baudrate, write_timeout
         Passed to ``Transport``.
+    spin
+        Margin [s] of the sleep-then-poll wait for telemetry (module docstring); 0 sleeps.
     """
+
+    plant_overrides = False
+    """The plant is real: ``reset`` takes neither a model nor an arbitrary initial state."""
 
     def __init__(
         self,
@@ -161,6 +193,7 @@ class HardwareBackend:
         log_path: str | os.PathLike[str] | None = "auto",
         baudrate: int = 921_600,
         write_timeout: float = 0.05,
+        spin: float = SPIN_DEFAULT,
     ) -> None:
         if not isinstance(port, str) or not port:
             raise InvalidOptionError(
@@ -172,8 +205,9 @@ class HardwareBackend:
                         ("write_timeout", write_timeout)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < math.inf:
                 raise InvalidOptionError(f"{name}: expected a positive number of seconds, found {v!r}")
-        if isinstance(settle_time, bool) or not isinstance(settle_time, (int, float)) or not 0 <= settle_time < math.inf:
-            raise InvalidOptionError(f"settle_time: expected a non-negative number of seconds, found {settle_time!r}")
+        for name, v in (("settle_time", settle_time), ("spin", spin)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 <= v < math.inf:
+                raise InvalidOptionError(f"{name}: expected a non-negative number of seconds, found {v!r}")
         if place not in PLACE_MODES:
             raise InvalidOptionError(f"place: expected one of {PLACE_MODES}, found {place!r}")
         self.control_dt = float(control_dt)
@@ -185,6 +219,7 @@ class HardwareBackend:
         self.still_counts = int(still_counts)
         self.upright_tolerance = float(upright_tolerance)
         self.place = place
+        self.spin = float(spin)
         self._baudrate = baudrate
         self._write_timeout = float(write_timeout)
         self.counters = LinkCounters()
@@ -205,6 +240,10 @@ class HardwareBackend:
         self._enabled = False
         self._device_raw: tuple[int, int, int] | None = None
         self._fault_frame: P.Telemetry | None = None
+        self._estop: EStopError | None = None
+        self._limits0: tuple[float, ...] | None = None
+        self._offset = math.inf
+        self._due = -math.inf
         self.log: StepLog | None = None
         if log_path == "auto":
             log_dir = os.path.join(os.environ.get("RIP_ENV_LOG_DIR", tempfile.gettempdir()), "rip-env-logs")
@@ -244,11 +283,11 @@ class HardwareBackend:
         """Where the step log goes (None when disabled)."""
         return self.log.path if self.log is not None else None
 
-    def limits(self) -> tuple[float, float, float]:
-        """(i_max A, stroke m, arm travel rad) from the handshake."""
+    def limits(self) -> Limits:
+        """(i_max A, stroke m, arm travel rad) as the device announced them in its HELLO."""
         if self.hello is None:
             raise BridgeClosedError("limits: expected a completed handshake, found none")
-        return (self.hello.current_limit, self.hello.stroke, self.hello.arm_travel)
+        return Limits(self.hello.current_limit, self.hello.stroke, self.hello.arm_travel)
 
     def sensor_params(self) -> SensorParams:
         """The encoder resolution the device announced (other fields at their defaults)."""
@@ -258,9 +297,11 @@ class HardwareBackend:
         return SensorParams(arm_counts_per_rev=h.arm_counts_per_rev,
                             pendulum_counts_per_rev=h.pendulum_counts_per_rev)
 
-    def step_info(self) -> dict[str, Any]:
+    def extra_info(self) -> dict[str, Any]:
         """Extra ``info`` entries for the env: ``{"link": counters}``."""
         return {"link": self.counters.snapshot()}
+
+    step_info = extra_info
 
     # ------------------------------------------------------------------ connection
     def _connect(self) -> None:
@@ -287,12 +328,23 @@ class HardwareBackend:
             for payload in self._decoder.feed(tx.read(min(end, next_request) - now)):
                 try:
                     frame = P.parse(payload)
+                except P.NonFiniteFieldError as e:
+                    self.counters.non_finite += 1
+                    if e.frame_type == P.FrameType.HELLO:
+                        raise HandshakeError(f"{self.port}: HELLO refused: {e}") from e
+                    continue
                 except P.MalformedFrameError:
                     self.counters.malformed += 1
                     continue
                 if isinstance(frame, P.Hello):
                     self._accept_hello(frame)
                     return
+                if isinstance(frame, P.Busy):
+                    raise DeviceBusyError(
+                        f"{self.port}: expected HELLO, found BUSY: device "
+                        f"{frame.device_id.rstrip(bytes(1)).decode(errors='replace')!r} already serves "
+                        "another host (close that session first)"
+                    )
 
     def _accept_hello(self, h: P.Hello) -> None:
         host = P.PROTOCOL_VERSION
@@ -302,9 +354,27 @@ class HardwareBackend:
                 f"found device {h.device_id.rstrip(bytes(1)).decode(errors='replace')!r} speaking "
                 f"{h.version_major}.{h.version_minor}"
             )
-        if not (h.sample_rate > 0 and h.current_limit > 0 and h.stroke > 0 and h.arm_travel > 0
-                and h.arm_counts_per_rev > 0 and h.pendulum_counts_per_rev > 0):
-            raise HandshakeError(f"{self.port}: expected positive limits in HELLO, found {h}")
+        checks = (
+            ("current_limit", h.current_limit, 0.0 < h.current_limit < math.inf, "a finite current > 0 A"),
+            ("arm_travel", h.arm_travel, 0.0 < h.arm_travel < math.inf, "a finite angle > 0 rad"),
+            ("stroke", h.stroke, 0.0 < h.stroke < math.inf, "a finite length > 0 m"),
+            ("sample_rate", h.sample_rate, 0.0 < h.sample_rate <= SAMPLE_RATE_MAX,
+             f"a rate in (0, {SAMPLE_RATE_MAX:g}] Hz"),
+            ("watchdog_timeout", h.watchdog_timeout, 0.0 < h.watchdog_timeout <= WATCHDOG_MAX,
+             f"a timeout in (0, {WATCHDOG_MAX:g}] s"),
+            ("arm_counts_per_rev", h.arm_counts_per_rev, h.arm_counts_per_rev > 0, "counts > 0"),
+            ("pendulum_counts_per_rev", h.pendulum_counts_per_rev, h.pendulum_counts_per_rev > 0, "counts > 0"),
+        )
+        for name, value, ok, expected in checks:
+            if not ok:
+                raise HandshakeError(f"{self.port}: HELLO {name}: expected {expected}, found {value!r}")
+        limits = tuple(h[6:])
+        if self._limits0 is not None and limits != self._limits0:
+            raise HandshakeError(
+                f"{self.port}: expected the device's HELLO limits unchanged since the first handshake "
+                f"(the env's spaces are built on them): {self._limits0}, found {limits}"
+            )
+        self._limits0 = limits
         self.hello = h
         self._boot16 = h.boot_id & 0xFFFF
         self._q1 = 2.0 * math.pi / h.arm_counts_per_rev
@@ -312,6 +382,8 @@ class HardwareBackend:
         self._last = None
         self._enabled = False
         self._device_raw = None
+        self._offset = math.inf
+        self._due = -math.inf
 
     def _reconnect(self) -> None:
         if self._tx is not None:
@@ -344,9 +416,17 @@ class HardwareBackend:
             raise BridgeClosedError("expected an open port, found it closed")
         c = self.counters
         dc = self._decoder.counters
+        spin = self.spin
         while True:
-            remaining = deadline - time.perf_counter()
-            data = tx.read(remaining)
+            now = time.perf_counter()
+            remaining = deadline - now
+            due = self._due
+            if spin and due - spin <= now < due + spin:
+                data = tx.read(0.0)  # the frame is due: poll, do not sleep
+            elif spin and now < due - spin < deadline:
+                data = tx.read(due - spin - now)  # sleep until the poll window
+            else:
+                data = tx.read(remaining)
             if not data:
                 if remaining <= 0.0:
                     c.timeouts += 1
@@ -355,11 +435,16 @@ class HardwareBackend:
                         f"(last seq {self._last.seq if self._last else None})"
                     )
                 continue
+            arrival = time.perf_counter()
             newest: P.Telemetry | None = None
             trip: P.Telemetry | None = None
             for payload in self._decoder.feed(data):
                 try:
                     frame = P.parse(payload)
+                except P.NonFiniteFieldError:
+                    # Never a measurement; the valid frame of the same seq may still come.
+                    c.non_finite += 1
+                    continue
                 except P.MalformedFrameError:
                     c.malformed += 1
                     continue
@@ -372,14 +457,14 @@ class HardwareBackend:
                         )
                     last = self._last
                     if last is not None:
-                        if frame.seq == last.seq:
+                        ahead = P.seq_diff(frame.seq, last.seq)
+                        if ahead == 0:
                             c.duplicates += 1
                             continue
-                        if frame.seq < last.seq:
+                        if ahead < 0:
                             c.out_of_order += 1
                             continue
-                        if frame.seq > last.seq + 1:
-                            c.dropped += frame.seq - last.seq - 1
+                        c.dropped += ahead - 1
                     if newest is not None:
                         c.skipped += 1
                     if trip is None and frame.flags & P.FAULT_FLAGS and not (
@@ -389,6 +474,10 @@ class HardwareBackend:
                     self._last = frame
                     newest = frame
                 elif type(frame) is P.Hello:
+                    if frame.version_major != P.PROTOCOL_VERSION[0]:
+                        # Not this protocol's device speaking: garbage, not a reboot.
+                        c.malformed += 1
+                        continue
                     if self.hello is not None and frame.boot_id == self.hello.boot_id:
                         # A second answer to a repeated handshake request: same boot, harmless.
                         continue
@@ -403,7 +492,22 @@ class HardwareBackend:
             c.oversize = dc.oversize
             if newest is not None:
                 self._device_counters(newest)
+                self._clock(newest, arrival)
                 return newest if trip is None else trip
+
+    def _clock(self, t: P.Telemetry, arrival: float) -> None:
+        """Update the host-clock offset of the device clock and when the next frame is due."""
+        h = self.hello
+        assert h is not None  # frames are only read after a handshake
+        device_s = t.time_us * 1e-6
+        err = arrival - device_s - self._offset
+        if err < 0.0 or self._offset == math.inf:
+            self._offset = arrival - device_s
+        else:
+            # Later than expected: mostly a delayed read, so follow slowly (a device clock
+            # that restarted its schedule after a stall is caught up within a few hundred frames).
+            self._offset += min(err, _OFFSET_RISE * err + 1e-6)
+        self._due = self._offset + device_s + 1.0 / h.sample_rate
 
     def _device_counters(self, t: P.Telemetry) -> None:
         # The device counts since its boot in u16s that wrap; add the increments seen since our
@@ -466,6 +570,7 @@ class HardwareBackend:
             raise
 
     def _reset(self, x0: NDArray[np.float64], extension: float) -> Measurement:
+        self._estop = None
         if self._tx is None:
             self._reconnect()
         h = self.hello
@@ -536,6 +641,9 @@ class HardwareBackend:
     def step(self, current_command: float, extension_target: float) -> Measurement:
         """Send the clamped setpoints and return the next telemetry sample (every
         ``decimation``-th sample; the command is repeated in between)."""
+        if self._estop is not None:
+            raise EStopError(f"step: expected no e-stop, found it latched ({self._estop}); call reset()",
+                             self._estop.flags, self._estop.fault)
         try:
             return self._step(current_command, extension_target)
         except BaseException as e:
@@ -554,7 +662,7 @@ class HardwareBackend:
         u = min(max(u, -h.current_limit), h.current_limit)
         ext = min(max(ext, 0.0), h.stroke)
         self._u, self._ext = u, ext
-        target = self._last.seq + self.decimation
+        target = self._last.seq + self.decimation  # compared modulo 2**32
         skipped0 = self.counters.skipped
         sent = self._send(u, ext, P.Mode.ENABLE)
         cmd = self._cmd_seq
@@ -562,7 +670,7 @@ class HardwareBackend:
         deadline = sent + self.timeout + (self.decimation - 1) / h.sample_rate
         while True:
             t = self._receive(deadline)
-            if rtt is None and t.ack >= cmd:
+            if rtt is None and P.seq_diff(t.ack, cmd) >= 0:
                 rtt = (time.perf_counter() - sent) * 1e6
                 self.rtt_us.append(rtt)
             if t.response_us != 0xFFFF:
@@ -578,7 +686,7 @@ class HardwareBackend:
                     f"step: expected the device enabled, found flags {fl:#06x} (fault {t.fault}) at seq {t.seq}",
                     fl, t.fault,
                 )
-            if t.seq >= target:
+            if P.seq_diff(t.seq, target) >= 0:
                 break
             # Decimated control: hold the setpoint, and keep the watchdog fed, between our samples.
             self._send(u, ext, P.Mode.ENABLE)
@@ -590,11 +698,27 @@ class HardwareBackend:
         return None
 
     def estop(self) -> None:
-        """Command the device's e-stop (latched until the next ``reset``)."""
+        """Command the device's e-stop, latched until the next ``reset``: a fault like the others.
+
+        The ESTOP command goes out first; then zero current and DISABLE, a ``fault`` row in the
+        step log, a flush and the port closed (``reset`` reconnects and clears it). Every
+        ``step`` until then raises ``EStopError``. Counted in ``safety_faults``.
+        """
+        if self._closed:
+            raise BridgeClosedError("estop: expected an open backend, found it closed")
+        self._enabled = False
+        self.counters.safety_faults += 1
+        fl = int(P.Flag.ESTOP)
+        err = EStopError("estop() commanded by the host", fl, int(P.Fault.ESTOP))
+        self._estop = err
         try:
-            self._send(0.0, self._ext, P.Mode.ESTOP)
+            if self._tx is not None:
+                self._send(0.0, self._ext, P.Mode.ESTOP)
+        except HardwareError:
+            # The link is gone: the device's watchdog or disconnect rule has the motor off.
+            pass
         finally:
-            self._enabled = False
+            self._fail(err)
 
     # ------------------------------------------------------------------ shutdown
     def _safe_zero(self) -> None:
