@@ -211,11 +211,12 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         self.backend_name = backend
         self._backend: Backend = self._make_backend(backend, control_dt, physics_dt, backend_kwargs)
         self.control_dt = self._backend.control_dt
+        self.params = self._with_backend_limits(self.params)
         self._default_extension = extension
         # Validate the default profile now, not at the first reset.
         parse_extension(extension, self.params.stroke, np.random.default_rng(0))
 
-        i_max, stroke, travel = (float(v) for v in self._backend_limits())
+        i_max, stroke, travel = self.params.current_max, self.params.stroke, self.params.arm_travel
         self.action_space = spaces.Box(-i_max, i_max, shape=(1,), dtype=np.float32)
         low, high = self._obs_bounds(stroke, travel, self.sensor_params)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
@@ -265,12 +266,18 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             low, high = [-th1, -math.pi, -i, 0.0], [th1, math.pi, i, d]
         return np.array(low, dtype=np.float32), np.array(high, dtype=np.float32)
 
-    def _backend_limits(self) -> tuple[float, float, float]:
-        """(i_max A, stroke m, arm travel rad) as the backend reports them."""
-        b: Any = self._backend
-        if hasattr(b, "limits"):
-            return b.limits()
-        return (self.params.current_max, self.params.stroke, self.params.arm_travel)
+    def _with_backend_limits(self, params: PlantParams) -> PlantParams:
+        """``params`` with the backend's limits (a device announces its own: they drive the
+        spaces, the clamp and the termination); ``params`` itself where they agree."""
+        lim = self._backend.limits()
+        if (params.current_max, params.stroke, params.arm_travel) == tuple(lim):
+            return params
+        try:
+            return params.replace(current_max=float(lim.current_max), stroke=float(lim.stroke),
+                                  arm_travel=float(lim.arm_travel))
+        except InvalidParameterError as e:
+            self._backend.close()
+            raise InvalidOptionError(f"backend limits {lim}: {e}") from e
 
     # ------------------------------------------------------------------ reset
     def _episode_plant(self, options: Mapping[str, Any]) -> tuple[PlantParams, SensorParams]:
@@ -345,7 +352,8 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
                 f"unknown reset option(s) {unknown}; expected some of {list(RESET_OPTIONS)}"
             )
         sim_only = [k for k in ("params", "randomize", "sensors", "state") if k in options]
-        if sim_only and self.backend_name != "sim":
+        overrides = self._backend.plant_overrides
+        if sim_only and not overrides:
             raise InvalidOptionError(
                 f"reset option(s) {sim_only} only exist on the simulated backend"
             )
@@ -358,8 +366,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         x0 = self._initial_state(options)
         m = self._backend.reset(
             self.np_random, x0, self._profile.target(0.0),
-            params if self.backend_name == "sim" else None,
-            sensors if self.backend_name == "sim" else None,
+            params if overrides else None, sensors if overrides else None,
         )
         self._last = m
         self._u = 0.0
@@ -408,9 +415,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         else:
             info["flags"] = m.flags
             # A hardware backend adds its link counters (docs/hardware.md).
-            extra = getattr(self._backend, "step_info", None)
-            if extra is not None:
-                info.update(extra())
+            info.update(self._backend.extra_info())
         return info
 
     @staticmethod

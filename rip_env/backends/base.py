@@ -3,12 +3,15 @@
 The env's step logic never asks which backend it has: it sends a current command and an
 extension setpoint, and gets back a ``Measurement``: only what a device measures. A simulated
 backend can also report the ``Truth`` (true state and σ) for ``info``; a hardware backend
-returns ``None`` there.
+returns ``None`` there. The backend also says what the plant's ``Limits`` are (the env's
+spaces, command clamp and termination follow them: a device announces its own), whether
+``reset`` can replace the plant model (``plant_overrides``), and what it adds to ``info``
+(``extra_info``).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -46,11 +49,35 @@ class Truth(NamedTuple):
     """True motor current [A]."""
 
 
+class Limits(NamedTuple):
+    """The plant's limits that the env's spaces, clamp and termination are built on."""
+
+    current_max: float
+    """Current clamp i_max [A]: the action space is [−i_max, i_max]."""
+    stroke: float
+    """Extension travel [m]."""
+    arm_travel: float
+    """|θ1| beyond this ends an episode [rad]."""
+
+
 class Backend(Protocol):
     """A plant the env can drive. ``control_dt`` is fixed at construction."""
 
     control_dt: float
     """Sample period [s]."""
+    plant_overrides: bool
+    """Whether ``reset`` accepts ``params``/``sensors`` and any initial state (a simulated
+    plant); the env refuses the reset options ``params``, ``randomize``, ``sensors`` and
+    ``state`` for a backend without them."""
+
+    def limits(self) -> Limits:
+        """The plant's current, extension and arm limits (a device: as it announced them)."""
+        ...
+
+    def extra_info(self) -> dict[str, Any]:
+        """Entries this backend adds to the env's ``info`` of a step without ``Truth``
+        (hardware: ``{"link": counters}``)."""
+        ...
 
     def reset(
         self,

@@ -13,12 +13,12 @@ The random stream of an episode depends only on the seed and the step count.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from rip_env.backends.base import Measurement, Truth
+from rip_env.backends.base import Limits, Measurement, Truth
 from rip_env.bitgen import generator_pointers
 from rip_env.core import sim_step
 from rip_env.errors import InvalidOptionError
@@ -70,6 +70,9 @@ class SimState(NamedTuple):
 
 class SimBackend:
     """Simulated plant: RK4 at ``physics_dt`` with the command held over ``control_dt``."""
+
+    plant_overrides = True
+    """``reset`` takes a new plant model and any initial state."""
 
     def __init__(
         self,
@@ -135,6 +138,15 @@ class SimBackend:
         )
         self._steps += 1
         return Measurement(self._steps * self.control_dt, th1, th2, i, d, 0)
+
+    def limits(self) -> Limits:
+        """The limits of the plant model in use (``params``)."""
+        p = self.params
+        return Limits(p.current_max, p.stroke, p.arm_travel)
+
+    def extra_info(self) -> dict[str, Any]:
+        """Nothing: the env's ``info`` takes the ``Truth`` instead."""
+        return {}
 
     def truth(self) -> Truth:
         return Truth(self._x.copy(), float(self._ext[0]), float(self._ext[1]), self._current)
