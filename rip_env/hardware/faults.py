@@ -12,6 +12,10 @@ also decoded on the side, so a test can read back every command the bridge sent
 (``proxy.commands``) and every telemetry frame the device sent (``proxy.telemetry``, faults
 not applied). The relay runs in a
 daemon thread; ``close()`` stops it. Loopback only.
+
+``ScriptedDevice()`` is the emulated firmware in a thread of the test process, without a clock
+(one sample per command received), whose outgoing frames a test scripts: fast, deterministic
+exchanges for the malformed-input corpus and for frames a real device would never send.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 from rip_env.errors import InvalidOptionError
 from rip_env.hardware import protocol as P
@@ -338,3 +343,133 @@ class FaultProxy:
                     # Already reset by the peer: nothing left to shut down.
                     pass
                 s.close()
+
+
+class ScriptedDevice:
+    """The emulated firmware in a thread of this process, in lockstep with the host, on TCP.
+
+    No clock: every valid COMMAND received runs one ``Device`` sample at once and sends its
+    telemetry, so a test drives thousands of exchanges in a second, deterministically, and
+    the watchdog never trips (one sample per command). A test scripts what goes out:
+
+    - ``inject(data)``: raw bytes written to the host just before the next telemetry frame
+      (malformed input, forged frames);
+    - ``telemetry``: a function of each ``Telemetry`` frame returning the frames to send in
+      its place (e.g. a NaN copy, then the frame itself), or ``None`` for the frame itself;
+    - ``hello``: a function of the HELLO the device announces returning the one to send;
+    - ``device.seq`` may be set before the host connects (e.g. near 2³² to test the wrap).
+
+    Parameters
+    ----------
+    device
+        The firmware (default: ``Device(DeviceConfig(test_commands=True, seed=0))``).
+    """
+
+    def __init__(self, device: Any = None, *, telemetry: Any = None, hello: Any = None) -> None:
+        from rip_env.hardware.emulator import Device, DeviceConfig
+
+        self.device = device if device is not None else Device(DeviceConfig(test_commands=True, seed=0))
+        self.device.outbox.clear()
+        self.telemetry_hook = telemetry
+        self.hello_hook = hello
+        self._listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._listener.bind(("127.0.0.1", 0))
+        self._listener.listen(1)
+        self.url = f"socket://127.0.0.1:{self._listener.getsockname()[1]}"
+        self._lock = threading.Lock()
+        self._inject: list[bytes] = []
+        self._stop = False
+        self.sent: list[P.Telemetry] = []
+        """Every telemetry frame the device produced (before the hook), in order."""
+        self.commands: list[P.Command] = []
+        """Every valid command received."""
+        self.sessions = 0
+        """Connections accepted."""
+        self.error: BaseException | None = None
+        """What ended the thread abnormally (a test should assert it is None)."""
+        self._thread = threading.Thread(target=self._run, name="scripted-device", daemon=True)
+        self._thread.start()
+
+    def inject(self, data: bytes) -> None:
+        """Write ``data`` to the host before the next telemetry frame."""
+        with self._lock:
+            self._inject.append(bytes(data))
+
+    def close(self) -> None:
+        """Stop the thread and close the sockets."""
+        self._stop = True
+        self._thread.join(timeout=2.0)
+        self._listener.close()
+
+    def __enter__(self) -> ScriptedDevice:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _send_outbox(self, conn: socket.socket) -> None:
+        for payload in self.device.outbox:
+            h = P.parse(payload)
+            if isinstance(h, P.Hello) and self.hello_hook is not None:
+                h = self.hello_hook(h)
+                payload = P.pack_hello(h) if isinstance(h, P.Hello) else h
+            conn.sendall(encode_frame(payload))
+        self.device.outbox.clear()
+
+    def _sample(self, conn: socket.socket) -> None:
+        payload = self.device.tick()
+        t = P.parse(payload)
+        assert isinstance(t, P.Telemetry)  # the device packs its own frames
+        self.sent.append(t)
+        out = self.telemetry_hook(t) if self.telemetry_hook is not None else None
+        with self._lock:
+            data, self._inject = b"".join(self._inject), []
+        if out is None:
+            data += encode_frame(payload)
+        else:
+            data += b"".join(encode_frame(f if isinstance(f, bytes) else P.pack_telemetry(f)) for f in out)
+        conn.sendall(data)
+
+    def _serve(self, conn: socket.socket) -> None:
+        decoder = StreamDecoder()
+        while not self._stop:
+            ready, _, _ = select.select([conn], [], [], 0.02)
+            if not ready:
+                continue
+            data = conn.recv(65536)
+            if not data:
+                return
+            now = time.perf_counter()
+            for payload in decoder.feed(data):
+                self.device.handle(payload, now)
+                try:
+                    frame = P.parse(payload)
+                except P.MalformedFrameError:
+                    continue
+                self._send_outbox(conn)
+                if isinstance(frame, P.Command):
+                    self.commands.append(frame)
+                    self._sample(conn)
+                    self.device.sent(time.perf_counter())
+
+    def _run(self) -> None:
+        self._listener.settimeout(0.02)
+        try:
+            while not self._stop:
+                try:
+                    conn, _ = self._listener.accept()
+                except TimeoutError:
+                    continue
+                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                self.sessions += 1
+                try:
+                    self._serve(conn)
+                except OSError:
+                    # The host went away mid-write: wait for the next session.
+                    pass
+                finally:
+                    self.device.disconnect()
+                    conn.close()
+        except BaseException as e:  # reported to the test through ``error``
+            self.error = e
