@@ -3,9 +3,14 @@
 Properties: the decoder never raises; it returns every frame intact however the stream is
 chunked; on a mutated stream every payload it accepts is one that was sent (no corrupted
 frame gets through), in order, and every frame the mutations did not touch still arrives.
+Non-finite fields: a NaN (any payload) or infinity in any float field of any frame type is
+refused by the parser, by name, and the device's state does not change when it gets one.
 """
 
 from __future__ import annotations
+
+import math
+import struct
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -113,3 +118,76 @@ def test_mutated_streams_never_yield_a_corrupted_frame(
     assert _is_subsequence(out, frames), "the decoder accepted a payload that was never sent"
     intact = [f for k, f in enumerate(frames) if k not in touched]
     assert _is_subsequence(intact, out), "a frame no mutation touched was lost"
+
+
+# ---------------------------------------------------------------------- non-finite fields
+# Any NaN (any sign, any payload bits, quiet or signalling) or infinity, as the wire carries it.
+_f64_nan = st.builds(lambda sign, mant: struct.unpack("<d", struct.pack("<Q", sign << 63 | 0x7FF << 52 | mant))[0],
+                     st.integers(0, 1), st.integers(1, 2**52 - 1))
+_f32_nan = st.builds(lambda sign, mant: struct.unpack("<f", struct.pack("<I", sign << 31 | 0xFF << 23 | mant))[0],
+                     st.integers(0, 1), st.integers(1, 2**23 - 1))
+_inf = st.sampled_from([math.inf, -math.inf])
+_finite = st.floats(-1e6, 1e6, allow_nan=False)
+_FLOAT_FORMAT = {P.FrameType.HELLO: "d", P.FrameType.TELEMETRY: "f", P.FrameType.COMMAND: "f",
+                 P.FrameType.EMULATOR: "d"}
+_FLOAT_OFFSET = {P.FrameType.HELLO: 37, P.FrameType.TELEMETRY: 23, P.FrameType.COMMAND: 9,
+                 P.FrameType.EMULATOR: 2}
+"""Offset of each frame type's first float field; its float fields are contiguous."""
+
+
+def _valid(kind: int, floats: list[float], mode: int) -> bytes:
+    if kind == P.FrameType.HELLO:
+        return P.pack_hello(P.Hello(P.MAGIC, 1, 0, 0, 7, bytes(16), 4096, 4096, *floats[:5]))
+    if kind == P.FrameType.TELEMETRY:
+        return P.pack_telemetry(P.Telemetry(3, 1, 3000, 0, 0, *floats[:3], 2, 1, 0, 0, 0, 0, 0))
+    if kind == P.FrameType.COMMAND:
+        return P.pack_command(P.Command(5, 4, floats[0], floats[1], mode))
+    return P.pack_emulator(P.EmulatorCommand(1, tuple(floats[:4]), floats[4]))  # type: ignore[arg-type]
+
+
+@st.composite
+def non_finite_frames(draw: st.DrawFn) -> tuple[int, str, bytes]:
+    """(frame type, name of a non-finite field, payload) with the other fields finite."""
+    kind = draw(st.sampled_from(sorted(P.FLOAT_FIELDS)))
+    names = P.FLOAT_FIELDS[kind]
+    floats = draw(st.lists(_finite, min_size=5, max_size=5))
+    payload = bytearray(_valid(kind, floats, draw(st.sampled_from(list(P.Mode)))))
+    i = draw(st.integers(0, len(names) - 1))
+    fmt = _FLOAT_FORMAT[kind]
+    value = draw(st.one_of(_inf, _f64_nan if fmt == "d" else _f32_nan))
+    struct.pack_into("<" + fmt, payload, _FLOAT_OFFSET[kind] + i * struct.calcsize(fmt), value)
+    return kind, names[i], bytes(payload)
+
+
+@settings(max_examples=400, deadline=None)
+@given(non_finite_frames())
+def test_a_non_finite_float_field_is_refused_by_name(frame: tuple[int, str, bytes]) -> None:
+    kind, name, payload = frame
+    try:
+        P.parse(payload)
+    except P.NonFiniteFieldError as e:
+        assert e.frame_type == kind and name in e.fields and name in str(e)
+    else:
+        raise AssertionError(f"accepted a frame with a non-finite {name}")
+    # Framed and decoded it still reaches the parser as it was (the CRC is not the guard).
+    assert StreamDecoder().feed(encode_frame(payload)) == [payload]
+
+
+@settings(max_examples=200, deadline=None)
+@given(non_finite_frames(), st.sampled_from(list(P.Mode)), st.floats(-12, 12, allow_nan=False))
+def test_the_device_never_takes_a_non_finite_field_for_a_value(
+    frame: tuple[int, str, bytes], mode: int, current: float
+) -> None:
+    from rip_env.hardware.emulator import Device, DeviceConfig
+
+    dev = Device(DeviceConfig(seed=1, test_commands=True))
+    dev.handle(P.pack_command(P.Command(1, 0, current, 0.1, mode)), 0.0)
+    P.parse(dev.tick())
+    state = (dev.command, dev.held, dev.latched, dev.enabled)
+    _, _, payload = frame
+    dev.handle(payload, 0.0)
+    assert (dev.command, dev.held, dev.latched, dev.enabled) == state
+    assert dev.rx_errors == 1 and dev.non_finite == 1
+    t = P.parse(dev.tick())
+    assert isinstance(t, P.Telemetry) and t.flags & P.Flag.RX_ERROR
+    assert math.isfinite(t.current) and math.isfinite(t.extension) and math.isfinite(t.setpoint)

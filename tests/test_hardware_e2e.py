@@ -12,6 +12,7 @@ import csv
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -261,3 +262,79 @@ def test_extension_profile_drives_the_device(emulator: EmulatorProcess, tmp_path
         assert float(obs[3]) == pytest.approx(0.15, abs=2e-3)
     finally:
         env.close()
+
+
+# ---------------------------------------------------------------------- --plant (issue 11, item 5)
+def _hanging_period(theta2: np.ndarray, dt: float) -> float:
+    """Mean period [s] of the swing about the hanging position, from upward zero crossings."""
+    x = np.angle(np.exp(1j * (theta2 - math.pi)))
+    up = np.where((x[:-1] < 0) & (x[1:] >= 0))[0]
+    assert len(up) >= 2, "fewer than two swings"
+    return float(np.mean(np.diff(up))) * dt
+
+
+def test_emulator_plant_file_changes_the_dynamics(tmp_path: Path) -> None:
+    from rip_env.backends.sim import SimBackend
+    from rip_env.hardware.bridge import HardwareBackend
+    from rip_env.params import PlantParams, SensorParams
+
+    fields = {"gravity": 19.62, "pendulum_viscous": 0.0}
+    plant = tmp_path / "plant.json"
+    plant.write_text(json.dumps(fields))
+    x0 = np.array([0.0, 0.0, math.pi - 0.3, 0.0])
+    periods = {}
+    for name, p in (("nominal", PlantParams()), ("file", PlantParams().replace(**fields))):
+        sim = SimBackend(p, SensorParams.ideal(), 1e-3, 1e-3)
+        sim.reset(np.random.default_rng(0), x0, 0.0)
+        periods[name] = _hanging_period(np.array([sim.step(0.0, 0.0).theta2 for _ in range(2500)]), 1e-3)
+    # Twice the gravity: about 1/√2 of the period.
+    assert periods["file"] / periods["nominal"] == pytest.approx(2 ** -0.5, rel=0.05)
+    with emulator_process("--tcp", "0", "--test-commands", "--seed", "2", "--watchdog-ms", "500",
+                          "--plant", str(plant)) as emu:
+        with HardwareBackend(1e-3, emu.url, log_path=None, **FAST) as b:
+            assert b.limits() == (10.0, 0.6, math.pi)  # HELLO unchanged: same limits
+            b.reset(np.random.default_rng(0), x0, 0.0)
+            ms = [b.step(0.0, 0.0) for _ in range(2500)]
+    t = np.array([m.time for m in ms])
+    th2 = np.array([m.theta2 for m in ms])
+    # Device time per sample is exact; a skipped sample on a loaded host is interpolated over.
+    grid = np.arange(t[0], t[-1], 1e-3)
+    measured = _hanging_period(np.interp(grid, t, np.unwrap(th2)), 1e-3)
+    assert measured == pytest.approx(periods["file"], rel=0.03)
+    assert abs(measured - periods["nominal"]) > 0.2 * periods["nominal"]
+
+
+@pytest.mark.parametrize(
+    ("content", "match"),
+    [
+        (None, "expected a readable JSON file"),
+        ("{not json", "expected JSON, found invalid JSON"),
+        ("[1, 2]", "expected a JSON object of PlantParams fields, found list"),
+        ('{"gravty": 9.0}', "unknown PlantParams field.*gravty"),
+        ('{"stroke": -0.1}', "PlantParams.stroke: expected > 0"),
+        ('{"base_mass": "heavy"}', "PlantParams.base_mass: expected a real number"),
+        ('{"gravity": NaN}', "PlantParams.gravity: expected a finite number"),
+    ],
+)
+def test_bad_plant_files_are_clear_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: str | None, match: str
+) -> None:
+    from rip_env.hardware.emulator import main
+
+    path = tmp_path / "plant.json"
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(SystemExit) as info:
+        main(["--plant", str(path), "--seconds", "0"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err), err
+
+
+def test_bad_plant_file_exits_2_without_a_traceback(tmp_path: Path) -> None:
+    path = tmp_path / "plant.json"
+    path.write_text('{"torque_constant": 0}')
+    p = subprocess.run([sys.executable, "-m", "rip_env.hardware.emulator", "--plant", str(path)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr and "PlantParams.torque_constant: expected > 0" in p.stderr

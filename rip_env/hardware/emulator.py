@@ -53,7 +53,7 @@ import numpy as np
 from rip_env.backends.sim import SimBackend
 from rip_env.errors import InvalidOptionError, InvalidParameterError
 from rip_env.hardware import protocol as P
-from rip_env.hardware.framing import StreamDecoder, encode_frame
+from rip_env.hardware.framing import DELIMITER, StreamDecoder, encode_frame
 from rip_env.hardware.realtime import request_realtime
 from rip_env.params import PlantParams, SensorParams
 
@@ -350,8 +350,9 @@ class _Link:
         self.mode = mode
         self.client: socket.socket | None = None
         self.listener: socket.socket | None = None
-        self._waiting: list[tuple[socket.socket, float, StreamDecoder]] = []
-        """Refused second TCP clients, until their first frame (answered with BUSY)."""
+        self._waiting: list[tuple[socket.socket, float, bytearray]] = []
+        """Second TCP clients, until their first frame: answered with BUSY if a host is still
+        connected then, else taken as the host (with what they sent)."""
         self._pending = b""
         self._slave = -1
         if mode == "pty":
@@ -387,6 +388,18 @@ class _Link:
                 return os.read(self.master, 65536)
             except (BlockingIOError, InterruptedError):
                 return b""
+        data = b""
+        if self.client is not None and self.client in ready:
+            # The host first: a host that has just left must not make its successor busy.
+            try:
+                data = self.client.recv(65536)
+                if not data:
+                    self.drop(device)
+            except (BlockingIOError, InterruptedError):
+                data = b""
+            except OSError:
+                data = b""
+                self.drop(device)
         if self.listener in ready:
             try:
                 conn, _ = self.listener.accept()  # type: ignore[union-attr]
@@ -395,34 +408,26 @@ class _Link:
             if conn is not None:
                 conn.setblocking(False)
                 conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                if self.client is None:
+                if self.client is None and not self._waiting:
                     self.client = conn
                 else:
-                    self._waiting.append((conn, time.perf_counter(), StreamDecoder()))
+                    self._waiting.append((conn, time.perf_counter(), bytearray()))
         if self._waiting:
-            self._refuse(ready, device)
-        if self.client is None or self.client not in ready:
-            return b""
-        try:
-            data = self.client.recv(65536)
-        except (BlockingIOError, InterruptedError):
-            return b""
-        except OSError:
-            data = b""
-        if not data:
-            self.drop(device)
+            data += self._refuse(ready, device)
         return data
 
-    def _refuse(self, ready: list[Any], device: Device) -> None:
-        """Answer each waiting second client's first frame with BUSY and close it.
+    def _refuse(self, ready: list[Any], device: Device) -> bytes:
+        """Settle the waiting clients; return the bytes of one taken as the new host.
 
-        The answer waits for the client's first frame (its HELLO_REQUEST) rather than going out
-        at accept, so that a host that discards stale input right after opening the port does
-        not discard it; a client that sends nothing is closed after ``_BUSY_WAIT``.
+        A waiting client is decided at its first delimiter (the end of its HELLO_REQUEST) rather
+        than at accept, so that a host that discards stale input right after opening the port
+        does not discard the answer: BUSY and closed if a host is connected then, else it is
+        the host. One that sends nothing is closed after ``_BUSY_WAIT``.
         """
         now = time.perf_counter()
         keep = []
-        for conn, since, decoder in self._waiting:
+        taken = b""
+        for conn, since, buf in self._waiting:
             done = now - since > _BUSY_WAIT
             if conn in ready:
                 try:
@@ -433,18 +438,25 @@ class _Link:
                     data = b""
                 if data == b"":
                     done = True
-                elif data and decoder.feed(data):
-                    try:
-                        conn.send(encode_frame(device.busy()))
-                        device.busy_refusals += 1
-                    except OSError:
-                        pass
-                    done = True
+                elif data:
+                    buf += data
+            if not done and DELIMITER in buf:
+                if self.client is None:
+                    self.client, taken = conn, bytes(buf)
+                    continue
+                try:
+                    conn.send(encode_frame(device.busy()))
+                    device.busy_refusals += 1
+                except OSError:
+                    # It left already: nothing to tell it.
+                    pass
+                done = True
             if done:
                 conn.close()
             else:
-                keep.append((conn, since, decoder))
+                keep.append((conn, since, buf))
         self._waiting = keep
+        return taken
 
     def drop(self, device: Device) -> None:
         self._pending = b""
