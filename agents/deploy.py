@@ -19,6 +19,13 @@ current and closes the port, and a report is printed:
 
 ``--place emulator`` is for the emulator started with ``--test-commands`` (tests, CI); on a real
 rig keep the default ``operator``: reset waits until the pendulum is held upright and still.
+
+Pacing: the device is the clock, and the loop waits for each sample in the bridge with the
+hybrid sleep-then-poll wait (``HardwareBackend(spin=...)``): asleep in ``select`` until
+``--spin-us`` before the sample is due, then polling until it arrives, so the agent starts on
+a sample as it arrives rather than a scheduler wake-up (tens of µs, more on a loaded machine)
+later. ``--spin-us 0`` sleeps throughout. The default margin is the bridge's ``SPIN_DEFAULT``
+(``docs/hardware.md``: how it was measured).
 """
 
 from __future__ import annotations
@@ -104,10 +111,12 @@ def deploy(
     log_path: str | None = "auto",
     agent_kwargs: dict[str, Any] | None = None,
     backend_kwargs: dict[str, Any] | None = None,
+    spin: float | None = None,
 ) -> DeployReport:
     """Run ``agent_name`` on the device at ``port`` for ``seconds`` of wall time.
 
-    Returns the report; a device fault or Ctrl-C ends the run early (``ended_by``) after the
+    ``spin``: margin [s] of the bridge's sleep-then-poll wait for each sample (``None``: the
+    bridge's default ``SPIN_DEFAULT``; 0: sleep throughout). Returns the report; a device fault or Ctrl-C ends the run early (``ended_by``) after the
     env has commanded zero current and closed the port.
     """
     import gymnasium as gym
@@ -119,10 +128,13 @@ def deploy(
     agent = make_agent(agent_name, obs_mode=obs_mode, control_dt=control_dt, **(agent_kwargs or {}))
     warm_up(agent, obs_mode, task, control_dt)
     steps_max = int(math.ceil(seconds / control_dt)) + 1000
+    kwargs = dict(backend_kwargs or {})
+    if spin is not None:
+        kwargs["spin"] = spin
     env = gym.make(
         rip_env.ENV_ID, backend="hardware", port=port, obs_mode=obs_mode, task=task,
         control_dt=control_dt, place=place, log_path=log_path, max_episode_steps=steps_max,
-        **(backend_kwargs or {}),
+        **kwargs,
     )
     backend: Any = env.unwrapped.backend  # the HardwareBackend, for its timing histories
     report = DeployReport(agent=agent_name, log_path=backend.log_path)
@@ -225,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="telemetry read timeout [s] (the bridge's default is 0.05)")
     ap.add_argument("--log", default="auto", help="step log CSV path ('auto', or 'none')")
     ap.add_argument("--realtime", action="store_true", help="run the host loop under SCHED_FIFO")
+    ap.add_argument("--spin-us", type=float, default=None,
+                    help="poll for each sample from this long before it is due [µs] "
+                         "(default: the bridge's SPIN_DEFAULT, 200; 0 sleeps throughout)")
     ap.add_argument("--json", default=None, help="also write the report as JSON to this path")
     a = ap.parse_args(argv)
     if a.realtime:
@@ -239,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     report = deploy(
         a.agent, a.port, a.seconds, obs_mode=a.obs_mode, task=a.task, control_dt=a.control_dt,
         place=a.place, log_path=None if a.log == "none" else a.log, backend_kwargs=backend_kwargs,
+        spin=None if a.spin_us is None else a.spin_us * 1e-6,
     )
     print(format_report(report), flush=True)
     if a.json:

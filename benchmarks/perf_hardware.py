@@ -9,6 +9,9 @@ Rows (``run``), each against a baseline measured in the same process:
 - ``bridge: HardwareBackend.step over TCP loopback``: per-step wall time at 1 kHz against the
   emulator in its own process, with the device-measured round trip (telemetry out → command
   in) and the fraction of late commands; budget = the 1 ms period.
+- ``bridge: fault exit on a socket:// URL`` (motor-off command, fault row, flush, port closed:
+  what every raised fault costs) and ``bridge: close()``, against pyserial's own ``close`` of a
+  ``socket://`` port (which sleeps 300 ms); target ≤ 20 ms (issue 12).
 
 Run ``python benchmarks/perf_hardware.py [--quick]``; the perf table imports ``run``.
 """
@@ -117,11 +120,49 @@ def _loop_rows(seconds: float) -> list[dict[str, Any]]:
     )]
 
 
+def _close_rows(n: int) -> list[dict[str, Any]]:
+    import serial
+
+    from rip_env.hardware.bridge import HardwareBackend
+    from rip_env.hardware.errors import DeviceTimeoutError
+    from rip_env.hardware.faults import emulator_process
+
+    fail = np.empty(n)
+    close = np.empty(n)
+    with emulator_process("--tcp", "0", "--test-commands", "--seed", "0", "--watchdog-ms", "500") as emu:
+        for k in range(n):
+            b = HardwareBackend(1e-3, emu.url, place="emulator", settle_time=0.01, timeout=1.0, log_path=None)
+            b.reset(np.random.default_rng(0), np.array([0.0, 0.0, 0.02, 0.0]), 0.0)
+            b.step(0.0, 0.0)
+            t0 = time.perf_counter()
+            b._fail(DeviceTimeoutError("benchmark"))  # the exit path of every raised fault
+            fail[k] = time.perf_counter() - t0
+            b.reset(np.random.default_rng(0), np.array([0.0, 0.0, 0.02, 0.0]), 0.0)
+            b.step(0.0, 0.0)
+            t0 = time.perf_counter()
+            b.close()
+            close[k] = time.perf_counter() - t0
+        base = np.empty(3)
+        for k in range(3):
+            port = serial.serial_for_url(emu.url, timeout=0)
+            time.sleep(0.05)
+            t0 = time.perf_counter()
+            port.close()
+            base[k] = time.perf_counter() - t0
+    return [
+        _row("bridge: fault exit on a socket:// URL (zero+DISABLE, fault row, flush, close)", fail * 1e6, base * 1e6,
+             "pyserial socket close", max_ms=round(float(fail.max()) * 1e3, 2)),
+        _row("bridge: close() on a socket:// URL (zero+DISABLE, close)", close * 1e6, base * 1e6,
+             "pyserial socket close", max_ms=round(float(close.max()) * 1e3, 2)),
+    ]
+
+
 def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
     """Rows of the module docstring. ``quick``: fewer calls and a 2 s loop (else 10 s)."""
     n = 2000 if quick else 20000
     rows = _framing_rows(n, repeats) + _device_rows(n // 4, repeats)
     rows += _loop_rows(2.0 if quick else 10.0)
+    rows += _close_rows(5 if quick else 20)
     return rows
 
 
