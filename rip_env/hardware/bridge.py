@@ -22,7 +22,8 @@ sample rate and watchdog timeout in range, and the same after a reconnect as at 
 
 Waiting for telemetry (``spin``): the bridge sleeps in ``select`` until ``spin`` before the next
 frame is due (from the device clock and the earliest arrivals seen), then polls the port
-without sleeping until it comes or is ``spin`` overdue, then sleeps again. The frame is then
+without sleeping (yielding the core between polls) until it comes or is ``spin / 4`` overdue,
+then sleeps again. The frame is then
 read as it arrives instead of a scheduler wake-up later. ``spin=0`` sleeps throughout.
 
 Reset procedure (``reset``)
@@ -87,6 +88,7 @@ SAMPLE_RATE_MAX = 100_000.0
 """Largest sample rate a HELLO may announce [Hz]."""
 WATCHDOG_MAX = 10.0
 """Longest watchdog timeout a HELLO may announce [s]."""
+_sched_yield = getattr(os, "sched_yield", lambda: None)  # POSIX only
 _OFFSET_RISE = 0.02
 """Fraction of a later-than-expected arrival the clock offset follows per frame (the earliest
 arrivals set it at once: they are the least delayed)."""
@@ -421,8 +423,12 @@ class HardwareBackend:
             now = time.perf_counter()
             remaining = deadline - now
             due = self._due
-            if spin and due - spin <= now < due + spin:
+            if spin and due - spin <= now < due + 0.25 * spin:
                 data = tx.read(0.0)  # the frame is due: poll, do not sleep
+                if not data:
+                    # Let a runnable process (the emulator, on a shared core) go first; on an
+                    # idle core this returns at once.
+                    _sched_yield()
             elif spin and now < due - spin < deadline:
                 data = tx.read(due - spin - now)  # sleep until the poll window
             else:
