@@ -389,8 +389,10 @@ def test_the_wait_polls_only_around_the_due_frame(scripted: ScriptedDevice, monk
         last = b._last
         assert last is not None
         assert b._due == pytest.approx(b._offset + last.time_us * 1e-6 + 1e-3)
-        # Due now: the wait polls (timeout 0) instead of sleeping.
-        b._due = time.perf_counter() + 1e-4
+        # Due soon (a wide margin, so that a loaded machine cannot carry us past the window):
+        # the wait polls (timeout 0) instead of sleeping.
+        b.spin = 0.05
+        b._due = time.perf_counter() + 0.01
         timeouts.clear()
         b.step(0.0, 0.0)
         assert timeouts[0] == 0.0
