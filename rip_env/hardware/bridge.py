@@ -82,8 +82,10 @@ PLACE_MODES = ("operator", "emulator")
 _EXTENSION_TOLERANCE = 2e-3
 _HISTORY = 1_000_000
 SPIN_DEFAULT = 2e-4
-"""Default ``spin`` margin [s]: the p99 oversleep of a 0.5 ms ``select`` timeout measured on the
-development VM under load (``python benchmarks/hardware_loopback.py --oversleep``; docs/hardware.md)."""
+"""Default ``spin`` margin [s]: about twice the p90 oversleep of a 0.5 ms ``select`` timeout on the
+development VM (p50 78 µs, p90 94 µs, p99 544 µs at load average 8.8: ``python
+benchmarks/hardware_loopback.py --oversleep``; docs/hardware.md). The p99 tail is the scheduler
+descheduling the process, which no margin short of spinning all period covers."""
 SAMPLE_RATE_MAX = 100_000.0
 """Largest sample rate a HELLO may announce [Hz]."""
 WATCHDOG_MAX = 10.0
