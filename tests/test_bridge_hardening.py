@@ -188,7 +188,6 @@ def test_hello_limits_must_not_change_on_reconnect(tmp_path: Path) -> None:
 
     with ScriptedDevice(hello=hello) as d, _backend(d) as b:
         b.reset(np.random.default_rng(0), UPRIGHT, 0.0)
-        d.inject(b"")
         d.telemetry_hook = lambda t: [t._replace(boot=t.boot ^ 1)]
         with pytest.raises(DeviceResetError):
             b.step(0.0, 0.0)

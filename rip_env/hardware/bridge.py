@@ -305,8 +305,6 @@ class HardwareBackend:
         """Extra ``info`` entries for the env: ``{"link": counters}``."""
         return {"link": self.counters.snapshot()}
 
-    step_info = extra_info
-
     # ------------------------------------------------------------------ connection
     def _connect(self) -> None:
         self._tx = Transport(self.port, self._baudrate, self._write_timeout)
