@@ -1,6 +1,8 @@
 """rip_env: rotary (Furuta) inverted pendulum with an extensible link.
 
-``import rip_env`` registers ``RotaryPendulumExtensible-v0`` with Gymnasium;
+``import rip_env`` registers ``RotaryPendulumExtensible-v0`` (the plant; 20 s episodes at any
+control period, ``episode_seconds``) and ``RotaryPendulumExtensibleRL-v0`` (the same at 10 ms
+with the scaled observation that the shipped SB3 models take, ``rip_env.rl``) with Gymnasium;
 ``gym.make("rip_env:RotaryPendulumExtensible-v0")`` imports it for you.
 """
 
@@ -12,9 +14,14 @@ from rip_env.errors import InvalidActionError, InvalidOptionError, InvalidParame
 from rip_env.linear import linear_matrices, linearize
 from rip_env.params import TABLE1_SIGMA, PlantParams, SensorParams, params_from_sigma, sigma
 
+from rip_env.rl import RL_ENV_ID
+
 ENV_ID = "RotaryPendulumExtensible-v0"
+EPISODE_SECONDS = 20.0
+"""Default episode length [s] of simulated time, at every control period."""
 MAX_EPISODE_STEPS = 20_000
-"""Default TimeLimit: 20 s at the default 1 ms control period."""
+"""Steps of a default episode at the default 1 ms control period (``EPISODE_SECONDS / 1e-3``);
+``env.spec.max_episode_steps`` gives it for the env's own period."""
 
 
 def register_envs() -> None:
@@ -24,15 +31,21 @@ def register_envs() -> None:
             id=ENV_ID,
             entry_point="rip_env.env:RotaryPendulumExtensibleEnv",
             vector_entry_point="rip_env.vector:RotaryPendulumExtensibleVectorEnv",
-            max_episode_steps=MAX_EPISODE_STEPS,
+            # No TimeLimit from the registry: the env truncates after episode_seconds, so the
+            # horizon follows control_dt (the env's spec reports the step count).
+            max_episode_steps=None,
         )
+    if RL_ENV_ID not in registry:
+        register(id=RL_ENV_ID, entry_point="rip_env.rl:make_rl_env", max_episode_steps=None)
 
 
 register_envs()
 
 __all__ = [
     "ENV_ID",
+    "EPISODE_SECONDS",
     "MAX_EPISODE_STEPS",
+    "RL_ENV_ID",
     "TABLE1_SIGMA",
     "InvalidActionError",
     "InvalidOptionError",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any, SupportsFloat
@@ -9,8 +10,10 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from numpy.typing import NDArray
 
+from rip_env import EPISODE_SECONDS
 from rip_env.backends.base import Backend, Measurement
 from rip_env.errors import InvalidActionError, InvalidOptionError, InvalidParameterError
 from rip_env.extension import ExtensionProfile, constant, parse_extension
@@ -22,16 +25,62 @@ TASKS = ("balance", "hanging")
 RESET_OPTIONS = ("state", "extension", "params", "randomize", "sensors")
 
 
-def _sensor_params(spec: str | SensorParams) -> SensorParams:
+def _sensor_params(spec: str | SensorParams | Mapping[str, Any]) -> SensorParams:
     if isinstance(spec, SensorParams):
         return spec
+    if isinstance(spec, Mapping):
+        # The realistic model with these fields changed: the form YAML and --env-kwargs give.
+        return _replace_fields("sensors", SensorParams(), spec)
     if spec == "realistic":
         return SensorParams()
     if spec == "ideal":
         return SensorParams.ideal()
     raise InvalidOptionError(
-        f"sensors: expected 'realistic', 'ideal' or a SensorParams, found {spec!r}"
+        f"sensors: expected 'realistic', 'ideal', a SensorParams or a mapping of its fields, found {spec!r}"
     )
+
+
+def _plant_params(spec: PlantParams | Mapping[str, Any] | None) -> PlantParams:
+    if spec is None:
+        return PlantParams()
+    if isinstance(spec, PlantParams):
+        return spec
+    if isinstance(spec, Mapping):
+        return _replace_fields("params", PlantParams(), spec)
+    raise InvalidOptionError(
+        f"params: expected a PlantParams or a mapping of its fields, found {spec!r}"
+    )
+
+
+def _replace_fields(name: str, base: Any, fields: Mapping[str, Any]) -> Any:
+    """``base.replace(**fields)`` with every refusal raised as ``InvalidOptionError`` naming ``name``."""
+    bad = [k for k in fields if not isinstance(k, str)]
+    if bad:
+        raise InvalidOptionError(f"{name}: expected field names (str) as keys, found {bad!r}")
+    try:
+        return base.replace(**dict(fields))
+    except (InvalidParameterError, TypeError) as e:
+        raise InvalidOptionError(f"{name}: {e}") from e
+
+
+def episode_steps(episode_seconds: float | None, control_dt: float) -> int | None:
+    """Control steps in an episode of ``episode_seconds`` [s] at ``control_dt`` [s] (``None``: no limit).
+
+    Raises ``InvalidOptionError`` unless ``episode_seconds`` is ``None`` or a positive whole
+    number of control periods.
+    """
+    if episode_seconds is None:
+        return None
+    expected = f"episode_seconds: expected None or a positive multiple of control_dt = {control_dt!r} s"
+    if isinstance(episode_seconds, bool) or not isinstance(episode_seconds, (int, float, np.floating)):
+        raise InvalidOptionError(f"{expected}, found {episode_seconds!r}")
+    t = float(episode_seconds)
+    if not (math.isfinite(t) and t > 0):
+        raise InvalidOptionError(f"{expected}, found {episode_seconds!r}")
+    n = round(t / control_dt)
+    if n < 1 or abs(n * control_dt - t) > 1e-9 * t:
+        raise InvalidOptionError(f"{expected}, found {episode_seconds!r} ({t / control_dt:.6g} periods)")
+    return int(n)
 
 
 def _mapping(options: Mapping[str, Any], key: str) -> Mapping[str, Any]:
@@ -123,9 +172,14 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
 
     ## Episode end
     Termination: |θ2| > ``theta2_limit`` (balance task only, default 0.5 rad), or
-    |θ1| > ``arm_travel`` (default π rad). Truncation: ``gym.make`` wraps the env in
-    ``TimeLimit(max_episode_steps=20000)``, i.e. 20 s at the default 1 ms control period;
-    pass ``max_episode_steps`` to ``gym.make`` for another horizon or control period.
+    |θ1| > ``arm_travel`` (default π rad). Truncation: after ``episode_seconds`` of simulated time
+    (default 20 s), whatever the control period: ``round(episode_seconds / control_dt)``
+    steps, which ``env.spec.max_episode_steps`` reports (1000 at ``control_dt=0.02``). The env
+    truncates itself, so ``gym.make``, ``gym.make_vec`` (every mode) and the class used
+    directly end at the same step, and ``gym.make`` adds no ``TimeLimit``. A
+    ``max_episode_steps`` passed to ``gym.make`` adds gymnasium's ``TimeLimit``, which can
+    only end an episode earlier; for longer episodes pass ``episode_seconds`` (``None``: never
+    truncate).
 
     ## Arguments
     ``gym.make("RotaryPendulumExtensible-v0", **kwargs)`` with
@@ -133,13 +187,27 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
     - ``task``: ``"balance"`` (default) or ``"hanging"``.
     - ``obs_mode``: ``"state"`` (default) or ``"sensors"``.
     - ``sensors``: ``"realistic"`` (default: 4096-count encoders, 0.02 A noise, 0.01 A offset),
-      ``"ideal"`` or a ``SensorParams``.
-    - ``params``: a ``PlantParams`` (default: Table 1 at d = 0, ``docs/geometry.md``).
+      ``"ideal"``, a ``SensorParams`` or a mapping of ``SensorParams`` fields that change the
+      realistic model (``{"current_noise_std": 0.05}``: the form YAML files and rl-zoo's
+      ``--env-kwargs`` give).
+    - ``params``: a ``PlantParams`` or a mapping of its fields that change the default
+      (``{"torque_constant": 0.4}``); default Table 1 at d = 0 (``docs/geometry.md``). Unknown
+      field names and impossible values raise ``InvalidOptionError`` naming the field.
+    - ``episode_seconds`` [s]: episode length in simulated time, default 20; ``None`` never
+      truncates (see Episode end).
     - ``control_dt`` [s], default 1e-3; ``physics_dt`` [s], default 1e-3 (the paper's T).
       ``control_dt`` must be an integer multiple of ``physics_dt`` (else ``ValueError``).
     - ``extension``: the default extension profile (``rip_env.extension``), default constant 0.
     - ``theta2_limit`` [rad], ``reward_weights`` (w1, w2, wi), ``init_noise`` [rad, rad/s].
-    - ``render_mode``: ``"rgb_array"`` or ``"human"`` (needs pygame: ``pip install rip-env[render]``).
+    - ``render_mode``: ``"rgb_array"``, ``"rgb_array_list"`` or ``"human"`` (needs pygame:
+      ``pip install rip-env[render]``). Frames are drawn at ``render_fps`` (50) frames per
+      second of *simulated* time: ``"human"`` shows every k-th step (k = 1 / (50·control_dt),
+      20 at 1 ms) and waits so that the window runs in real time; ``"rgb_array_list"`` collects
+      those frames and ``render()`` returns the ones drawn since its last call, which is what
+      ``gymnasium.wrappers.RecordVideo`` needs for a real-time video (50 frames per simulated
+      second; the frames of a 20 s episode take 1000 × 1.2 MB); ``"rgb_array"`` draws the
+      current state at every ``render()`` call. Each frame shows the simulated time, θ1, θ2,
+      d, its target and the current (``rip_env.render``).
     - ``backend``: ``"sim"`` (default) or ``"hardware"`` with ``port=`` and the bridge's
       keyword arguments (``rip_env.hardware``).
 
@@ -161,14 +229,14 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
     - v0: initial release.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+    metadata = {"render_modes": ["human", "rgb_array", "rgb_array_list"], "render_fps": 50}
 
     def __init__(
         self,
         task: str = "balance",
         obs_mode: str = "state",
-        sensors: str | SensorParams = "realistic",
-        params: PlantParams | None = None,
+        sensors: str | SensorParams | Mapping[str, Any] = "realistic",
+        params: PlantParams | Mapping[str, Any] | None = None,
         control_dt: float = 1e-3,
         physics_dt: float = 1e-3,
         extension: Mapping[str, Any] | float = 0.0,
@@ -176,6 +244,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         reward_weights: tuple[float, float, float] = (0.01, 1.0, 0.01),
         init_noise: float = 0.05,
         render_mode: str | None = None,
+        episode_seconds: float | None = EPISODE_SECONDS,
         backend: str = "sim",
         **backend_kwargs: Any,
     ) -> None:
@@ -187,8 +256,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             raise InvalidOptionError(
                 f"render_mode: expected None or one of {self.metadata['render_modes']}, found {render_mode!r}"
             )
-        if params is not None and not isinstance(params, PlantParams):
-            raise InvalidOptionError(f"params: expected a PlantParams, found {params!r}")
+        params = _plant_params(params)
         if isinstance(theta2_limit, bool) or not (
             isinstance(theta2_limit, (int, float)) and 0 < theta2_limit <= math.pi
         ):
@@ -202,7 +270,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             raise InvalidOptionError(f"init_noise: expected a number in [0, 1), found {init_noise!r}")
         self.task = task
         self.obs_mode = obs_mode
-        self.params = params if params is not None else PlantParams()
+        self.params = params
         self.sensor_params = _sensor_params(sensors)
         self.theta2_limit = float(theta2_limit)
         self.reward_weights = (float(w[0]), float(w[1]), float(w[2]))
@@ -211,6 +279,13 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         self.backend_name = backend
         self._backend: Backend = self._make_backend(backend, control_dt, physics_dt, backend_kwargs)
         self.control_dt = self._backend.control_dt
+        self.episode_seconds = None if episode_seconds is None else float(episode_seconds)
+        self.max_episode_steps: int | None = episode_steps(episode_seconds, self.control_dt)
+        """Steps per episode (``episode_seconds / control_dt``); ``None``: no limit."""
+        self._elapsed = 0
+        fps = float(self.metadata["render_fps"])
+        self._frame_every = max(1, round(1.0 / (fps * self.control_dt)))
+        self._frames: list[NDArray[np.uint8]] = []
         self._default_extension = extension
         # Validate the default profile now, not at the first reset.
         parse_extension(extension, self.params.stroke, np.random.default_rng(0))
@@ -363,9 +438,11 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         )
         self._last = m
         self._u = 0.0
+        self._elapsed = 0
         self._fill_obs(m, 0.0, 0.0)
-        if self.render_mode == "human":
-            self.render()
+        self._frames = []
+        if self.render_mode in ("human", "rgb_array_list"):
+            self._render_frame()
         return self._obs.copy(), self._info(m, self._profile.target(0.0))
 
     # ------------------------------------------------------------------ step
@@ -456,19 +533,34 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         )
         self._last = m
         self._u = u
-        if self.render_mode == "human":
-            self.render()
-        return self._obs.copy(), reward, terminated, False, self._info(m, target)
+        self._elapsed += 1
+        truncated = self.max_episode_steps is not None and self._elapsed >= self.max_episode_steps
+        if self.render_mode in ("human", "rgb_array_list") and self._elapsed % self._frame_every == 0:
+            self._render_frame()
+        return self._obs.copy(), reward, terminated, truncated, self._info(m, target)
 
     # ------------------------------------------------------------------ render / close
-    def render(self) -> NDArray[np.uint8] | None:
+    def render(self) -> NDArray[np.uint8] | list[NDArray[np.uint8]] | None:
+        """The frame (``"rgb_array"``), the frames since the last call (``"rgb_array_list"``)
+        or ``None`` (``"human"``: the window is drawn by ``step`` at ``render_fps`` of
+        simulated time)."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
+        if self.render_mode == "rgb_array_list":
+            if self._last is None:
+                raise gym.error.ResetNeeded("call reset() before render()")
+            frames, self._frames = self._frames, []
+            return frames
+        return self._render_frame()
+
+    def _render_frame(self) -> NDArray[np.uint8] | None:
+        """Draw the current state; keep the frame in ``"rgb_array_list"`` mode."""
         if self._renderer is None:
             from rip_env.render import Renderer
 
-            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"])
+            mode = "rgb_array" if self.render_mode == "rgb_array_list" else str(self.render_mode)
+            self._renderer = Renderer(mode, self.metadata["render_fps"])
         m = self._last
         if m is None:
             raise gym.error.ResetNeeded("call reset() before render()")
@@ -478,13 +570,35 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             if truth is not None
             else (m.theta1, m.theta2, m.extension)
         )
-        return self._renderer.draw(th1, th2, d, self._episode_params, self._u)
+        frame = self._renderer.draw(
+            th1, th2, d, self._episode_params, self._u,
+            time=m.time, extension_target=self._profile.target(m.time),
+        )
+        if self.render_mode == "rgb_array_list" and frame is not None:
+            self._frames.append(frame)
+        return frame
 
     def close(self) -> None:
         self._backend.close()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The ``EnvSpec`` that ``gym.make`` set, with ``max_episode_steps`` filled in from
+        ``episode_seconds`` and ``control_dt`` (gymnasium registers one number for every
+        control period; this env's horizon is in seconds)."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        steps = getattr(self, "max_episode_steps", None)
+        if value is not None and value.max_episode_steps is None and steps is not None:
+            value = dataclasses.replace(value, max_episode_steps=steps)
+        self._spec = value
+
+    _spec: EnvSpec | None = None
 
     @property
     def episode_params(self) -> PlantParams:

@@ -8,7 +8,8 @@ The frame has two panels, each to its own scale (a scale bar is drawn in each):
 - right, *swing plane*: the pendulum at θ2 (0 upright) with its base link and the extension at
   d, to scale, and the stroke marked as the track that the tip travels over d ∈ [0, stroke].
 
-A text strip below gives θ1, θ2, d and the motor current (with a bar against ±i_max).
+A text strip below gives the simulated time, θ1, θ2, d (and its target) and the motor current
+(with a bar against ±i_max).
 
 Lengths drawn: the base link is a slender rod of length 2·ab; the extension is the slender rod
 whose inertia about its centre of mass is Ie, i.e. of length √(12·Ie/me), centred at ae + d.
@@ -108,6 +109,9 @@ class Renderer:
         extension: float,
         params: PlantParams,
         current: float,
+        *,
+        time: float | None = None,
+        extension_target: float | None = None,
     ) -> NDArray[np.uint8] | None:
         """Draw one frame.
 
@@ -121,6 +125,10 @@ class Renderer:
             The plant's geometry (arm length, link lengths, stroke, travel, i_max).
         current
             Motor current [A] (shown as text and a bar).
+        time
+            Simulated time [s] since the reset, shown in the text strip (``None``: not shown).
+        extension_target
+            The extension profile's target [m], shown beside d (``None``: not shown).
 
         Returns
         -------
@@ -131,7 +139,7 @@ class Renderer:
         s.fill(_BG)
         self._top_view(theta1, theta2, extension, params)
         self._swing_plane(theta2, extension, params)
-        self._text(theta1, theta2, extension, params, current)
+        self._text(theta1, theta2, extension, params, current, time, extension_target)
         if self.render_mode == "rgb_array":
             return np.transpose(np.array(self.pygame.surfarray.array3d(s), dtype=np.uint8), (1, 0, 2))
         self._show()
@@ -230,7 +238,10 @@ class Renderer:
             (x_off + 14, PANEL - 46), self._small, _EXT,
         )
 
-    def _text(self, theta1: float, theta2: float, extension: float, p: PlantParams, current: float) -> None:
+    def _text(
+        self, theta1: float, theta2: float, extension: float, p: PlantParams, current: float,
+        time: float | None = None, extension_target: float | None = None,
+    ) -> None:
         pg = self.pygame
         s = self._surface
         y = PANEL + 12
@@ -239,7 +250,12 @@ class Renderer:
         x_off = PANEL + 14
         self._label(f"θ1 = {theta1:+.3f} rad ({math.degrees(theta1):+7.1f}°)", (14, y), self._font)
         self._label(f"θ2 = {th2w:+.3f} rad ({math.degrees(th2w):+7.1f}°)", (14, y + 30), self._font)
-        self._label(f"d = {extension:.3f} m of {p.stroke:g} m", (x_off, y), self._font)
+        d_text = f"d = {extension:.3f} m of {p.stroke:g} m"
+        if extension_target is not None:
+            d_text += f" (target {extension_target:.3f} m)"
+        self._label(d_text, (x_off, y), self._font)
+        if time is not None:
+            self._label(f"t = {time:6.2f} s (simulated)", (14, y + 60), self._font)
         self._label(f"i = {current:+.2f} A", (x_off, y + 30), self._font)
         # Current bar against ±i_max.
         bx, by, bw, bh = x_off + 130, y + 32, 190, 14

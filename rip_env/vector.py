@@ -52,12 +52,12 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from rip_env import MAX_EPISODE_STEPS
+from rip_env import EPISODE_SECONDS
 from rip_env.backends.base import Measurement
 from rip_env.backends.sim import SimBackend
 from rip_env.bitgen import generator_pointers
 from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
-from rip_env.env import RotaryPendulumExtensibleEnv
+from rip_env.env import RotaryPendulumExtensibleEnv, episode_steps
 from rip_env.extension import parse_extension
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.dynamics import current_decay
@@ -86,17 +86,21 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
     ----------
     num_envs
         N, the number of envs (>= 1).
-    task, obs_mode, sensors, params, control_dt, physics_dt, theta2_limit, reward_weights, init_noise
+    task, obs_mode, sensors, params, control_dt, physics_dt, theta2_limit, reward_weights, init_noise, episode_seconds
         As for ``RotaryPendulumExtensibleEnv`` (its class docstring is the manual), shared by
-        all envs.
+        all envs: ``params`` and ``sensors`` also as mappings of fields, episodes of
+        ``episode_seconds`` (default 20 s) of simulated time.
     extension
         The default extension profile: one spec (a number [m] or a profile mapping,
         ``rip_env.extension``) for all envs, or a list of N specs, one per env.
     max_episode_steps
-        Truncation after this many steps of an episode (``gym.make_vec`` passes the registered
-        20000); ``None`` never truncates.
+        An extra step limit (as a ``TimeLimit`` on the single env, it can only end an episode
+        earlier); ``None`` (default): the episode ends after ``episode_seconds`` alone. The
+        effective limit is ``self.max_episode_steps``: 20 s / control_dt by default, the step
+        at which the single env truncates.
     render_mode
-        Only ``None``: render a single env instead.
+        ``None`` or ``"rgb_array"``: ``render()`` returns a list of N frames, one per env, of
+        the single env's drawing (as ``CartPoleVectorEnv``); needs pygame.
     parallel
         Run the env loop on numba's threads (module docstring); default one thread.
 
@@ -114,7 +118,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
     the single env's ``rip_env.params.sigma`` to a few ulp.
     """
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(
         self,
@@ -129,9 +133,10 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         theta2_limit: float = 0.5,
         reward_weights: tuple[float, float, float] = (0.01, 1.0, 0.01),
         init_noise: float = 0.05,
-        max_episode_steps: int | None = MAX_EPISODE_STEPS,
+        max_episode_steps: int | None = None,
         render_mode: str | None = None,
         parallel: bool = False,
+        episode_seconds: float | None = EPISODE_SECONDS,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise InvalidOptionError(f"num_envs: expected an integer >= 1, found {num_envs!r}")
@@ -143,22 +148,23 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             raise InvalidOptionError(
                 f"max_episode_steps: expected None or an integer >= 1, found {max_episode_steps!r}"
             )
-        if render_mode is not None:
+        if render_mode not in (None, "rgb_array"):
             raise InvalidOptionError(
-                f"render_mode: expected None (render a single env instead), found {render_mode!r}"
+                f"render_mode: expected None or 'rgb_array', found {render_mode!r}"
             )
         if not isinstance(parallel, bool):
             raise InvalidOptionError(f"parallel: expected True or False, found {parallel!r}")
         n = int(num_envs)
         self.num_envs = n
-        self.render_mode = None
-        self.max_episode_steps = max_episode_steps
+        self.render_mode = render_mode
+        self._renderer: Any = None
         extensions = self._per_env("extension", extension)
         self._envs = [
             RotaryPendulumExtensibleEnv(
                 task=task, obs_mode=obs_mode, sensors=sensors, params=params,
                 control_dt=control_dt, physics_dt=physics_dt, extension=extensions[k],
                 theta2_limit=theta2_limit, reward_weights=reward_weights, init_noise=init_noise,
+                episode_seconds=episode_seconds,
             )
             for k in range(n)
         ]
@@ -169,7 +175,12 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self.control_dt = first.control_dt
         self._h = backend.physics_dt
         self._n_sub = backend.n_sub
-        self._max_steps = 0 if max_episode_steps is None else int(max_episode_steps)
+        # The single env's horizon (episode_seconds), shortened by an explicit step limit as a
+        # TimeLimit would shorten the single env's.
+        limits = [m for m in (first.max_episode_steps, max_episode_steps) if m is not None]
+        self.max_episode_steps: int | None = int(min(limits)) if limits else None
+        self.episode_seconds = first.episode_seconds
+        self._max_steps = 0 if self.max_episode_steps is None else self.max_episode_steps
 
         self.single_action_space = first.action_space
         self.action_space = batch_space(self.single_action_space, n)
@@ -475,6 +486,51 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._autoreset_slow(n_reset, obs, info)
         return obs, rew, term, trunc, self._info_dict(info)
 
+    # ------------------------------------------------------------------ render / spec
+    def render(self) -> list[NDArray[np.uint8]] | None:
+        """One frame per env (``render_mode="rgb_array"``), drawn from the batch state as the
+        single env draws its own (``rip_env.render``); ``None`` with a warning without a
+        render mode."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
+            return None
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            from rip_env.render import Renderer
+
+            self._renderer = Renderer("rgb_array", self.metadata["render_fps"])
+        frames = []
+        for k, env in enumerate(self._envs):
+            p = env.episode_params
+            # The applied command of the last step (saturated as the single env's), 0 after a reset.
+            u = min(max(float(self._inputs[0, k]), -p.current_max), p.current_max) if self._steps[k] else 0.0
+            frame = self._renderer.draw(
+                float(self._x[0, k]), float(self._x[2, k]), float(self._ext[0, k]), p, u,
+                time=float(self._steps[k]) * self.control_dt,
+            )
+            frames.append(frame)
+        return frames
+
+    @property
+    def spec(self) -> Any:
+        """The spec ``gym.make_vec`` set, with ``max_episode_steps`` from ``episode_seconds``."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: Any) -> None:
+        import dataclasses
+
+        steps = getattr(self, "max_episode_steps", None)
+        if value is not None and getattr(value, "max_episode_steps", 0) is None and steps is not None:
+            value = dataclasses.replace(value, max_episode_steps=steps)
+        self._spec = value
+
+    _spec: Any = None
+
     def close_extras(self, **kwargs: Any) -> None:
         for env in self._envs:
             env.close()
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
