@@ -282,7 +282,7 @@ def test_step_before_reset_raises() -> None:
         ({"num_envs": 0}, r"num_envs: expected an integer >= 1, found 0"),
         ({"extension": [0.0, 0.1]}, r"extension: expected one value for all envs or a list of 4, found a list of 2"),
         ({"max_episode_steps": 0}, r"max_episode_steps: expected None or an integer >= 1, found 0"),
-        ({"render_mode": "rgb_array"}, r"render_mode: expected None"),
+        ({"render_mode": "human"}, r"render_mode: expected None or .rgb_array., found .human."),
         ({"parallel": 1}, r"parallel: expected True or False, found 1"),
         ({"task": "swing"}, r"task: expected one of"),
     ],
