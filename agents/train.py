@@ -1,32 +1,43 @@
-"""Train, export and evaluate the learned policies.
+"""Train, ship and evaluate the learned policies.
 
-Train (writes ``OUT/ALGO.zip``, ``OUT/ALGO.npz``, ``OUT/ALGO.json``; checkpoints and evaluation
-logs under ``--logdir``)::
+Train into a run directory (never into the package; default ``runs/ALGO-seedS``)::
 
-    python -m agents.train --algo ppo --timesteps 1000000 --seed 0 --out agents/models
+    python -m agents.train --algo ppo --timesteps 1500000 --seed 0 --out runs/ppo-seed0
 
-Ship a checkpoint of an earlier run instead of its automatic choice::
+The run directory then holds ``ALGO.zip`` (the SB3 model), ``ALGO.npz`` (its numpy export),
+``ALGO.json`` (metadata: the exact env id, ``env_kwargs`` and wrappers, command, versions,
+scores), ``checkpoints/``, ``best/`` and ``eval/``. Shipping a run's model into
+``agents/models`` (what the benchmarks and ``make_agent("ppo")`` load) is a separate, explicit
+step that refuses to overwrite a shipped model without ``--force``::
 
-    python -m agents.train --algo sac --export runs/sac-seed0/checkpoints/sac_200000_steps.zip
+    python -m agents.train --ship runs/ppo-seed0 [--force]
 
-Evaluate a shipped model with the fast numpy agent (success = upright for the whole episode)::
+Export a checkpoint of an earlier run as a model of its own (into ``--out``)::
+
+    python -m agents.train --algo sac --export runs/sac-seed0/checkpoints/sac_200000_steps.zip --out runs/sac-200k
+
+Evaluate a model with the fast numpy agent (success = upright for the whole episode)::
 
     python -m agents.train --evaluate agents/models/ppo --episodes 100 --scenario nominal
     python -m agents.train --evaluate agents/models/ppo --episodes 100 --control-dt 0.001
 
-Training uses ``RotaryPendulumExtensible-v0`` at the control period of ``agents/config/sb3.yaml``
-(10 ms: see ``docs/learning.md``), the realistic sensor path (``obs_mode="state"``), a fixed
-observation scale and domain randomization over extension profiles, plant parameters and
-sensor noise (``agents.wrappers``). All randomness derives from ``--seed``.
+Hyperparameters: ``agents/config/ALGO.yml`` in rl-baselines3-zoo's layout, keyed by env id
+(``RotaryPendulumExtensibleRL-v0``: 10 ms, ``"state"`` observation, fixed observation scale,
+``rip_env.rl``; see ``docs/learning.md``), with domain randomization over extension profiles,
+plant parameters and sensor noise as its ``env_wrapper`` (``agents.wrappers``). The same file
+runs under ``python -m rl_zoo3.train -conf``. All randomness derives from ``--seed``.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import os
 import platform
 import shlex
+import shutil
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -39,10 +50,21 @@ import yaml
 
 import rip_env
 from rip_env.errors import InvalidOptionError
+from rip_env.rl import RL_DEFAULTS, RL_ENV_ID
 
-DEFAULT_CONFIG = Path(__file__).with_name("config") / "sb3.yaml"
+CONFIG_DIR = Path(__file__).with_name("config")
 MODELS_DIR = Path(__file__).with_name("models")
+RUNS_DIR = Path("runs")
+"""Default parent of the run directories (relative to the working directory)."""
 ALGOS = ("ppo", "sac")
+RL_INSTALL_HINT = 'pip install -e ".[rl]"  (or pip install "rip-env[rl]")'
+MODEL_SUFFIXES = (".zip", ".npz", ".json")
+
+EVAL_FREQ = 20_000
+"""EvalCallback period [env steps summed over the training envs]."""
+N_EVAL_EPISODES = 5
+CHECKPOINT_FREQ = 100_000
+"""CheckpointCallback period [env steps summed over the training envs]."""
 
 SCENARIOS: dict[str, float | dict[str, Any]] = {
     "nominal": 0.0,
@@ -60,72 +82,116 @@ SCENARIOS: dict[str, float | dict[str, Any]] = {
 EVAL_SEED0 = 10_000
 """Evaluation episodes use seeds EVAL_SEED0, EVAL_SEED0 + 1, ... (disjoint from training)."""
 
+ZOO_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "env_wrapper")
+"""Keys of an rl-zoo block that are not arguments of the SB3 algorithm."""
+
+
+def require_rl() -> None:
+    """Raise ``ModuleNotFoundError`` with the install command unless torch and SB3 import."""
+    for name in ("torch", "stable_baselines3"):
+        try:
+            importlib.import_module(name)
+        except ImportError as e:
+            raise ModuleNotFoundError(
+                f"agents.train needs {name}, which is not installed; install the rl extra: {RL_INSTALL_HINT}",
+                name=name,
+            ) from e
+
 
 # ---------------------------------------------------------------------- configuration
-def load_config(path: str | Path = DEFAULT_CONFIG, env_id: str = rip_env.ENV_ID) -> dict[str, Any]:
-    """The configuration block of ``env_id`` in the YAML file at ``path``."""
+def default_config(algo: str) -> Path:
+    """``agents/config/ALGO.yml``."""
+    return CONFIG_DIR / f"{algo}.yml"
+
+
+def load_config(algo: str, path: str | Path | None = None, env_id: str = RL_ENV_ID) -> dict[str, Any]:
+    """The rl-zoo hyperparameter block of ``env_id`` in the YAML file at ``path``
+    (default ``agents/config/ALGO.yml``), checked for the keys training needs."""
+    path = default_config(algo) if path is None else Path(path)
+    if not path.exists():
+        raise InvalidOptionError(f"config: expected a YAML file, found no file at {path}")
     with open(path, encoding="utf-8") as f:
         data = yaml.safe_load(f)
     if not isinstance(data, Mapping) or env_id not in data:
         found = sorted(data) if isinstance(data, Mapping) else type(data).__name__
         raise InvalidOptionError(f"config {path}: expected a mapping with key {env_id!r}, found {found}")
     cfg = dict(data[env_id])
-    for key in ("env", "obs_scale", "ppo", "sac", "eval"):
+    for key in ("n_timesteps", "policy"):
         if key not in cfg:
             raise InvalidOptionError(f"config {path}: expected key {key!r} under {env_id!r}, found {sorted(cfg)}")
+    if cfg.get("normalize"):
+        raise InvalidOptionError(
+            f"config {path}: expected normalize: false (the observation scale is fixed, rip_env.rl), "
+            f"found {cfg['normalize']!r}"
+        )
+    kwargs = cfg.get("env_kwargs") or {}
+    if not isinstance(kwargs, Mapping):
+        raise InvalidOptionError(f"config {path}: expected env_kwargs to be a mapping, found {kwargs!r}")
+    wrapper_specs(cfg.get("env_wrapper"))
     return cfg
 
 
-def episode_steps(env_cfg: Mapping[str, Any], control_dt: float | None = None) -> int:
-    """Steps of one episode of ``episode_seconds`` at ``control_dt`` [s] (default: the config's)."""
-    dt = float(env_cfg["control_dt"] if control_dt is None else control_dt)
-    return int(round(float(env_cfg["episode_seconds"]) / dt))
+def wrapper_specs(spec: Any) -> list[tuple[str, dict[str, Any]]]:
+    """rl-zoo's ``env_wrapper`` value as a list of (``module.Class``, keyword arguments)."""
+    if spec is None:
+        return []
+    items = spec if isinstance(spec, list) else [spec]
+    out: list[tuple[str, dict[str, Any]]] = []
+    for item in items:
+        if isinstance(item, str):
+            out.append((item, {}))
+        elif isinstance(item, Mapping) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+            out.append((str(name), dict(kwargs or {})))
+        else:
+            raise InvalidOptionError(
+                f"env_wrapper: expected 'module.Class' or {{'module.Class': {{kwargs}}}}, found {item!r}"
+            )
+    return out
+
+
+def _wrapper_class(name: str) -> Any:
+    module, _, cls = name.rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), cls)
+    except (ImportError, AttributeError, ValueError) as e:
+        raise InvalidOptionError(f"env_wrapper: expected an importable module.Class, found {name!r} ({e})") from e
+
+
+def obs_scale(env_kwargs: Mapping[str, Any]) -> list[float]:
+    """The observation factors of ``RL_ENV_ID`` built with ``env_kwargs``."""
+    from rip_env.rl import OBS_SCALE
+
+    return [float(s) for s in env_kwargs.get("obs_scale", OBS_SCALE)]
 
 
 def make_env(
-    cfg: Mapping[str, Any],
-    *,
-    randomize: bool,
-    scaled: bool,
-    control_dt: float | None = None,
-    **overrides: Any,
+    cfg: Mapping[str, Any], *, randomize: bool, reward_scale: bool = False, **overrides: Any
 ) -> gym.Env[Any, Any]:
-    """One env as training (``randomize``, ``scaled``) or evaluation sees it.
-
-    ``control_dt`` [s] defaults to the config's; ``overrides`` go to ``gym.make``.
+    """One env as training (``randomize``, ``reward_scale``) or evaluation sees it:
+    ``gym.make(RL_ENV_ID, **env_kwargs, **overrides)`` plus the config's wrappers
+    (``DomainRandomization`` only with ``randomize``, ``RewardScale`` only with ``reward_scale``).
     """
-    from agents.wrappers import DomainRandomization, RandomizationConfig, ScaledObservation
-
-    e = cfg["env"]
-    dt = float(e["control_dt"] if control_dt is None else control_dt)
-    kwargs = {
-        "obs_mode": e["obs_mode"], "control_dt": dt, "physics_dt": float(e["physics_dt"]),
-        "sensors": e.get("sensors", "realistic"), "max_episode_steps": episode_steps(e, dt),
-    }
-    kwargs.update(overrides)
-    env: gym.Env[Any, Any] = gym.make(rip_env.ENV_ID, **kwargs)
-    if randomize:
-        rc = dict(cfg.get("randomization") or {})
-        rc.setdefault("episode_seconds", float(e["episode_seconds"]))
-        env = DomainRandomization(env, RandomizationConfig.from_dict(rc))
-    if scaled:
-        env = ScaledObservation(env, cfg["obs_scale"])
+    env: gym.Env[Any, Any] = gym.make(RL_ENV_ID, **{**dict(cfg.get("env_kwargs") or {}), **overrides})
+    for name, kwargs in wrapper_specs(cfg.get("env_wrapper")):
+        kind = name.rsplit(".", 1)[-1]
+        if (kind == "DomainRandomization" and not randomize) or (kind == "RewardScale" and not reward_scale):
+            continue
+        env = _wrapper_class(name)(env, **kwargs)
     return env
 
 
-# ---------------------------------------------------------------------- training
-def _algo_kwargs(cfg: Mapping[str, Any], algo: str) -> tuple[int, float, dict[str, Any]]:
-    """(training envs, reward scale, SB3 keyword arguments) of ``algo``'s config block."""
-    kw = dict(cfg[algo])
-    n_envs = int(kw.pop("n_envs", 1))
-    reward_scale = float(kw.pop("reward_scale", 1.0))
-    if not reward_scale > 0:
-        raise InvalidOptionError(f"{algo}.reward_scale: expected a positive number, found {reward_scale!r}")
+def _algo_kwargs(cfg: Mapping[str, Any]) -> tuple[int, dict[str, Any]]:
+    """(training envs, SB3 keyword arguments) of an rl-zoo block."""
+    kw = {k: v for k, v in cfg.items() if k not in ZOO_KEYS}
+    n_envs = int(cfg.get("n_envs", 1))
+    if n_envs < 1:
+        raise InvalidOptionError(f"n_envs: expected an integer >= 1, found {cfg.get('n_envs')!r}")
     pk = dict(kw.pop("policy_kwargs", {}) or {})
     if "net_arch" in pk:
         pk["net_arch"] = list(pk["net_arch"])
     kw["policy_kwargs"] = pk
-    return n_envs, reward_scale, kw
+    return n_envs, kw
 
 
 def _progress_callback() -> Any:
@@ -165,24 +231,45 @@ def versions() -> dict[str, str]:
     }
 
 
+def _check_out(out: Path, algo: str, force: bool) -> None:
+    """Refuse to write into the package's models folder, or over a model without ``force``."""
+    if out.resolve() == MODELS_DIR.resolve():
+        raise InvalidOptionError(
+            f"--out: expected a run directory, found the shipped models folder {MODELS_DIR}; "
+            "train into runs/ and ship with --ship RUN_DIR"
+        )
+    existing = [str(out / f"{algo}{s}") for s in MODEL_SUFFIXES if (out / f"{algo}{s}").exists()]
+    if existing and not force:
+        raise InvalidOptionError(
+            f"--out: expected a directory without an {algo} model, found {existing}; "
+            "pass --force to overwrite or choose another --out"
+        )
+
+
 def train(
     algo: str,
-    timesteps: int,
-    seed: int,
+    timesteps: int | None = None,
+    seed: int = 0,
     *,
-    config: str | Path = DEFAULT_CONFIG,
-    out: str | Path = MODELS_DIR,
-    logdir: str | Path = "runs",
+    config: str | Path | None = None,
+    out: str | Path | None = None,
     tensorboard: str | None = None,
     progress: bool = True,
     eval_episodes: int = 100,
+    eval_freq: int = EVAL_FREQ,
+    n_eval_episodes: int = N_EVAL_EPISODES,
+    checkpoint_freq: int = CHECKPOINT_FREQ,
+    force: bool = False,
     command: str | None = None,
 ) -> Path:
-    """Train ``algo`` for ``timesteps`` env steps and write ``out/algo.{zip,npz,json}``.
+    """Train ``algo`` for ``timesteps`` env steps (default: the config's ``n_timesteps``) into
+    the run directory ``out`` (default ``runs/ALGO-seedS``) and write ``out/ALGO.{zip,npz,json}``.
 
     Returns the metadata path. ``eval_episodes`` nominal episodes of the exported agent give
-    the score stored in the metadata (0 skips it).
+    the score stored in the metadata (0 skips it). Nothing is written into ``agents/models``:
+    ``ship`` does that.
     """
+    require_rl()
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
@@ -192,52 +279,47 @@ def train(
 
     if algo not in ALGOS:
         raise InvalidOptionError(f"algo: expected one of {ALGOS}, found {algo!r}")
-    if not (isinstance(timesteps, int) and timesteps > 0):
+    cfg = load_config(algo, config)
+    if timesteps is None:
+        timesteps = int(cfg["n_timesteps"])
+    if isinstance(timesteps, bool) or not (isinstance(timesteps, int) and timesteps > 0):
         raise InvalidOptionError(f"timesteps: expected a positive integer, found {timesteps!r}")
     if tensorboard is not None:
         try:
             import tensorboard as _tb  # noqa: F401
         except ImportError as e:
-            raise InvalidOptionError(
-                "--tensorboard: expected the tensorboard package (pip install tensorboard), found it missing"
+            raise ModuleNotFoundError(
+                "--tensorboard needs the tensorboard package, which is not installed; "
+                'install the tensorboard extra: pip install -e ".[tensorboard]"',
+                name="tensorboard",
             ) from e
+    run_dir = RUNS_DIR / f"{algo}-seed{seed}" if out is None else Path(out)
+    _check_out(run_dir, algo, force)
+    run_dir.mkdir(parents=True, exist_ok=True)
     # One thread: the machine is small and shared, and a [64, 64] MLP gains nothing from more.
     torch.set_num_threads(1)
     set_random_seed(seed)
-    cfg = load_config(config)
-    n_envs, reward_scale, kw = _algo_kwargs(cfg, algo)
-    run_dir = Path(logdir) / f"{algo}-seed{seed}"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    n_envs, kw = _algo_kwargs(cfg)
 
-    def train_env() -> gym.Env[Any, Any]:
-        env = make_env(cfg, randomize=True, scaled=True)
-        # Training envs only: evaluation and the shipped scores use the env's own reward.
-        return env if reward_scale == 1.0 else gym.wrappers.TransformReward(env, lambda r: reward_scale * r)
-
-    venv = make_vec_env(train_env, n_envs=n_envs, seed=seed)
-    eval_env = Monitor(make_env(cfg, randomize=False, scaled=True))
+    venv = make_vec_env(lambda: make_env(cfg, randomize=True, reward_scale=True), n_envs=n_envs, seed=seed)
+    eval_env = Monitor(make_env(cfg, randomize=False))
     eval_env.reset(seed=seed + 1_000_000)
-    ev = cfg["eval"]
-    every = max(1, int(ev["eval_freq"]) // n_envs)
     eval_cb = EvalCallback(
-        eval_env, n_eval_episodes=int(ev["n_eval_episodes"]), eval_freq=every,
+        eval_env, n_eval_episodes=n_eval_episodes, eval_freq=max(1, eval_freq // n_envs),
         best_model_save_path=str(run_dir / "best"), log_path=str(run_dir / "eval"),
         deterministic=True, verbose=0,
     )
     ckpt_cb = CheckpointCallback(
-        save_freq=max(1, int(ev["checkpoint_freq"]) // n_envs), save_path=str(run_dir / "checkpoints"),
-        name_prefix=algo,
+        save_freq=max(1, checkpoint_freq // n_envs), save_path=str(run_dir / "checkpoints"), name_prefix=algo,
     )
     callbacks = [eval_cb, ckpt_cb] + ([_progress_callback()] if progress else [])
     cls = PPO if algo == "ppo" else SAC
-    model = cls("MlpPolicy", venv, seed=seed, verbose=0, tensorboard_log=tensorboard, device="cpu", **kw)
+    model = cls(cfg["policy"], venv, seed=seed, verbose=0, tensorboard_log=tensorboard, device="cpu", **kw)
     t0 = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=CallbackList(callbacks), tb_log_name=f"{algo}-seed{seed}")
     wall = time.perf_counter() - t0
 
-    # Ship the final model unless the periodic evaluation saw a better one.
+    # Keep the final model unless the periodic evaluation saw a better one.
     final_score = _sb3_nominal_return(model, cfg, episodes=10, seed=seed + 2_000_000)
     chosen, chosen_score, chosen_step = "final", final_score, int(model.num_timesteps)
     best_zip = run_dir / "best" / "best_model.zip"
@@ -249,8 +331,8 @@ def train(
             # EvalCallback keeps the first evaluation that reached the best mean.
             step = int(eval_cb.evaluations_timesteps[int(np.argmax(means))])
             model, chosen, chosen_score, chosen_step = best, "best-eval", best_score, step
-    meta_path = ship(
-        model, algo, cfg, out, config=config, eval_episodes=eval_episodes,
+    meta_path = write_model(
+        model, algo, cfg, run_dir, config=config, eval_episodes=eval_episodes,
         record={
             "command": command or "python -m agents.train " + shlex.join(sys.argv[1:]),
             "seed": seed,
@@ -266,13 +348,35 @@ def train(
     return meta_path
 
 
-def ship(
+def sb3_env_record(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """How to build the env an SB3 model of this project loads with: the id, the exact
+    ``env_kwargs`` and wrappers, the same as plain ``RotaryPendulumExtensible-v0`` arguments,
+    and the one-liner."""
+    kwargs = {k: v for k, v in env_kwargs.items() if k != "obs_scale"}
+    base = {**RL_DEFAULTS, **kwargs}
+    return {
+        "env_id": RL_ENV_ID,
+        "env_kwargs": dict(env_kwargs),
+        "wrappers": [],
+        "equivalent": {
+            "env_id": rip_env.ENV_ID,
+            "env_kwargs": base,
+            "wrappers": [{"rip_env.rl.ScaledObservation": {"scale": obs_scale(env_kwargs)}}],
+        },
+        "load": (
+            f"PPO.load(ZIP, env=gym.make({RL_ENV_ID!r}"
+            + "".join(f", {k}={v!r}" for k, v in env_kwargs.items()) + "))  # SAC likewise; import rip_env first"
+        ),
+    }
+
+
+def write_model(
     model: Any,
     algo: str,
     cfg: Mapping[str, Any],
     out: str | Path,
     *,
-    config: str | Path,
+    config: str | Path | None,
     eval_episodes: int,
     record: Mapping[str, Any],
 ) -> Path:
@@ -286,30 +390,31 @@ def ship(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     model.save(out / f"{algo}.zip")
-    policy = NumpyPolicy.from_sb3(model, cfg["obs_scale"])
+    env_kwargs = dict(cfg.get("env_kwargs") or {})
+    scale = obs_scale(env_kwargs)
+    policy = NumpyPolicy.from_sb3(model, scale)
     policy.save(out / f"{algo}.npz")
-    e = cfg["env"]
+    base = {**RL_DEFAULTS, **{k: v for k, v in env_kwargs.items() if k != "obs_scale"}}
     meta: dict[str, Any] = {
         "algo": algo,
         "env_id": rip_env.ENV_ID,
-        "obs_mode": e["obs_mode"],
-        "control_dt": float(e["control_dt"]),
-        "physics_dt": float(e["physics_dt"]),
-        "obs_scale": [float(s) for s in cfg["obs_scale"]],
+        "obs_mode": base["obs_mode"],
+        "control_dt": float(base["control_dt"]),
+        "physics_dt": float(base["physics_dt"]),
+        "obs_scale": scale,
         "activation": policy.activation,
         "output": policy.output,
         "net_arch": [int(w.shape[0]) for w in policy.weights[:-1]],
+        "sb3_env": sb3_env_record(env_kwargs),
         **record,
         "versions": versions(),
-        "config": {"env": e, "randomization": cfg.get("randomization"), algo: cfg[algo]},
+        "config": {"file": str(config or default_config(algo)), algo: dict(cfg)},
         "machine": f"{platform.machine()}, {os.cpu_count()} CPU",
     }
     meta_path = out / f"{algo}.json"
     _write_json(meta_path, meta)
     if eval_episodes > 0:
-        meta["evaluation"] = {
-            "nominal": evaluate(out / algo, episodes=eval_episodes, scenario="nominal", config=config)
-        }
+        meta["evaluation"] = {"nominal": evaluate(out / algo, episodes=eval_episodes, scenario="nominal")}
         _write_json(meta_path, meta)
     return meta_path
 
@@ -318,24 +423,27 @@ def export_checkpoint(
     algo: str,
     checkpoint: str | Path,
     *,
-    config: str | Path = DEFAULT_CONFIG,
-    out: str | Path = MODELS_DIR,
+    config: str | Path | None = None,
+    out: str | Path,
     eval_episodes: int = 100,
+    force: bool = False,
     record: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Ship a checkpoint that ``train`` wrote (``LOGDIR/ALGO-seedS/checkpoints/ALGO_N_steps.zip``).
-
-    The metadata records the checkpoint's step count and ``record`` (how it was trained).
-    """
+    """Write a checkpoint that ``train`` saved (``RUN/checkpoints/ALGO_N_steps.zip``) as the
+    model of the run directory ``out``. The metadata records the checkpoint's step count and
+    ``record`` (how it was trained)."""
+    require_rl()
     from stable_baselines3 import PPO, SAC
 
     if algo not in ALGOS:
         raise InvalidOptionError(f"algo: expected one of {ALGOS}, found {algo!r}")
     path = Path(checkpoint)
-    if not path.exists():
+    if not path.is_file():
         raise InvalidOptionError(f"checkpoint: expected an SB3 .zip, found no file at {path}")
+    out = Path(out)
+    _check_out(out, algo, force)
     model = (PPO if algo == "ppo" else SAC).load(path, device="cpu")
-    cfg = load_config(config)
+    cfg = load_config(algo, config)
     info = {
         "command": "python -m agents.train " + shlex.join(sys.argv[1:]),
         "checkpoint": path.name,
@@ -344,7 +452,39 @@ def export_checkpoint(
         "shipped_timestep": int(model.num_timesteps),
     }
     info.update(record or {})
-    return ship(model, algo, cfg, out, config=config, eval_episodes=eval_episodes, record=info)
+    return write_model(model, algo, cfg, out, config=config, eval_episodes=eval_episodes, record=info)
+
+
+def run_model(run_dir: str | Path) -> tuple[str, Path]:
+    """(algo, path without suffix) of the one model in ``run_dir``; raises unless there is exactly one."""
+    run = Path(run_dir)
+    if not run.is_dir():
+        raise InvalidOptionError(f"run directory: expected a folder written by training, found no folder at {run}")
+    found = [a for a in ALGOS if all((run / f"{a}{s}").exists() for s in MODEL_SUFFIXES)]
+    if len(found) != 1:
+        raise InvalidOptionError(
+            f"run directory {run}: expected exactly one model ALGO.zip/.npz/.json with ALGO in {ALGOS}, "
+            f"found {found or sorted(p.name for p in run.iterdir())}"
+        )
+    return found[0], run / found[0]
+
+
+def ship(run_dir: str | Path, *, to: str | Path = MODELS_DIR, force: bool = False) -> list[Path]:
+    """Copy the model of ``run_dir`` (``ALGO.zip``, ``.npz``, ``.json``) into ``to`` (default
+    ``agents/models``, what ``make_agent`` and the benchmarks load). Refuses to replace an
+    existing model there unless ``force``. Returns the written paths."""
+    algo, model = run_model(run_dir)
+    dest = Path(to)
+    targets = [dest / f"{algo}{s}" for s in MODEL_SUFFIXES]
+    existing = [str(t) for t in targets if t.exists()]
+    if existing and not force:
+        raise InvalidOptionError(
+            f"ship: expected no {algo} model in {dest}, found {existing}; pass --force to replace it"
+        )
+    dest.mkdir(parents=True, exist_ok=True)
+    for suffix, target in zip(MODEL_SUFFIXES, targets):
+        shutil.copyfile(f"{model}{suffix}", target)
+    return targets
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
@@ -355,7 +495,7 @@ def _sb3_nominal_return(model: Any, cfg: Mapping[str, Any], episodes: int, seed:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
-    env = Monitor(make_env(cfg, randomize=False, scaled=True))
+    env = Monitor(make_env(cfg, randomize=False))
     env.reset(seed=seed)
     mean, _ = evaluate_policy(model, env, n_eval_episodes=episodes, deterministic=True)
     env.close()
@@ -370,26 +510,31 @@ def evaluate(
     scenario: str = "nominal",
     control_dt: float | None = None,
     obs_mode: str | None = None,
-    config: str | Path = DEFAULT_CONFIG,
     seed0: int = EVAL_SEED0,
+    episode_seconds: float = 20.0,
 ) -> dict[str, Any]:
     """Run the exported agent (``model`` = path without suffix) on ``episodes`` seeded episodes.
 
     Returns ``success_rate`` (fraction upright for the whole episode), ``mean_return`` (per
     second of sim time, 40 at best for 20 s), ``mean_time_up`` [s] and the settings used.
     ``control_dt`` defaults to the model's own period; a shorter one exercises the agent's
-    decimation (``agents.policy.PolicyAgent``).
+    decimation (``agents.policy.PolicyAgent``). The env is the model's own
+    (``sb3_env.equivalent`` of its metadata) without the observation scale, which the exported
+    policy folds in.
     """
-    from agents.policy import load_agent
+    from agents.policy import load_agent, load_metadata
 
     if scenario not in SCENARIOS:
         raise InvalidOptionError(f"scenario: expected one of {sorted(SCENARIOS)}, found {scenario!r}")
-    cfg = load_config(config)
-    meta = json.loads(Path(f"{model}.json").read_text(encoding="utf-8"))
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise InvalidOptionError(f"episodes: expected a positive integer, found {episodes!r}")
+    meta = load_metadata(model)
     dt = float(meta["control_dt"] if control_dt is None else control_dt)
     mode = meta["obs_mode"] if obs_mode is None else obs_mode
     agent = load_agent(model, obs_mode=mode, control_dt=dt)
-    env = make_env(cfg, randomize=False, scaled=False, control_dt=dt, obs_mode=mode)
+    kwargs = dict(meta.get("sb3_env", {}).get("equivalent", {}).get("env_kwargs") or RL_DEFAULTS)
+    kwargs.update(control_dt=dt, obs_mode=mode, episode_seconds=episode_seconds)
+    env = gym.make(rip_env.ENV_ID, **kwargs)
     options = {"extension": SCENARIOS[scenario]}
     upright = 0
     returns, times = [], []
@@ -421,21 +566,29 @@ def evaluate(
 
 # ---------------------------------------------------------------------- command line
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.split("\n\n")[0])
-    p.add_argument("--algo", choices=ALGOS, help="algorithm to train")
-    p.add_argument("--timesteps", type=int, default=200_000, help="env steps to train (default 200000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
-    p.add_argument("--config", default=str(DEFAULT_CONFIG), help="YAML hyperparameters keyed by env id")
-    p.add_argument("--tensorboard", default=None, metavar="DIR", help="TensorBoard log folder (needs tensorboard)")
-    p.add_argument("--out", default=str(MODELS_DIR), help="where ALGO.zip/.npz/.json go (default agents/models)")
-    p.add_argument("--logdir", default="runs", help="checkpoints and evaluation logs (default runs/)")
-    p.add_argument("--eval-episodes", type=int, default=100, help="nominal episodes scored into the metadata")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--evaluate", metavar="MODEL", help="evaluate MODEL (path without suffix) instead of training")
-    p.add_argument(
-        "--export", metavar="CHECKPOINT",
-        help="ship a checkpoint .zip of --algo written by an earlier run into --out, instead of training",
+    p = argparse.ArgumentParser(
+        prog="python -m agents.train", description=__doc__.split("\n\n")[0],
+        epilog="Training needs the rl extra: " + RL_INSTALL_HINT,
     )
+    p.add_argument("--algo", choices=ALGOS, help="algorithm to train (or of --export)")
+    p.add_argument("--timesteps", type=int, default=None, help="env steps to train (default: the config's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
+    p.add_argument("--config", default=None, help="rl-zoo YAML keyed by env id (default agents/config/ALGO.yml)")
+    p.add_argument("--tensorboard", default=None, metavar="DIR", help='TensorBoard log folder (pip install -e ".[tensorboard]")')
+    p.add_argument("--out", default=None, metavar="RUN_DIR",
+                   help="run directory for the model, checkpoints and logs (default runs/ALGO-seedSEED)")
+    p.add_argument("--force", action="store_true", help="overwrite a model in --out, or a shipped one with --ship")
+    p.add_argument("--eval-episodes", type=int, default=100, help="nominal episodes scored into the metadata")
+    p.add_argument("--eval-freq", type=int, default=EVAL_FREQ, help=f"EvalCallback period in env steps (default {EVAL_FREQ})")
+    p.add_argument("--checkpoint-freq", type=int, default=CHECKPOINT_FREQ,
+                   help=f"checkpoint period in env steps (default {CHECKPOINT_FREQ})")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--ship", metavar="RUN_DIR",
+                   help="copy RUN_DIR's model into agents/models (refuses to replace one without --force)")
+    p.add_argument("--ship-to", default=str(MODELS_DIR), metavar="DIR", help="where --ship copies to (default agents/models)")
+    p.add_argument("--evaluate", metavar="MODEL", help="evaluate MODEL (path without suffix) instead of training")
+    p.add_argument("--export", metavar="CHECKPOINT",
+                   help="write a checkpoint .zip of --algo from an earlier run as the model of --out")
     p.add_argument("--episodes", type=int, default=100, help="episodes for --evaluate (default 100)")
     p.add_argument("--scenario", default="nominal", help=f"comma-separated names from {list(SCENARIOS)}, or 'all'")
     p.add_argument("--control-dt", type=float, default=None, help="env control period for --evaluate [s]")
@@ -444,24 +597,83 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _model_path(parser: argparse.ArgumentParser, text: str) -> Path:
+    """MODEL as the path without suffix; ``MODEL.zip``/``.npz``/``.json`` are accepted too."""
+    path = Path(text)
+    if path.suffix in MODEL_SUFFIXES:
+        path = path.with_suffix("")
+    missing = [f"{path}{s}" for s in (".npz", ".json") if not Path(f"{path}{s}").exists()]
+    if missing:
+        parser.error(f"--evaluate: expected a model path (without suffix) with .npz and .json, found no {missing}")
+    return path
+
+
+def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    modes = [name for name in ("evaluate", "export", "ship") if getattr(args, name)]
+    if len(modes) > 1:
+        parser.error(f"expected at most one of --evaluate, --export, --ship, found {['--' + m for m in modes]}")
+    for name in ("timesteps", "episodes", "eval_freq", "checkpoint_freq"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            parser.error(f"--{name.replace('_', '-')}: expected a positive integer, found {v}")
+    if args.eval_episodes < 0:
+        parser.error(f"--eval-episodes: expected an integer >= 0, found {args.eval_episodes}")
+    if args.control_dt is not None and not (args.control_dt > 0 and np.isfinite(args.control_dt)):
+        parser.error(f"--control-dt: expected a positive number of seconds, found {args.control_dt}")
+    if args.tensorboard is not None and importlib.util.find_spec("tensorboard") is None:
+        parser.error('--tensorboard: expected the tensorboard package, found it missing; pip install -e ".[tensorboard]"')
+    if args.config is not None and not Path(args.config).is_file():
+        parser.error(f"--config: expected a YAML file, found no file at {args.config}")
+    if args.evaluate:
+        names = list(SCENARIOS) if args.scenario == "all" else args.scenario.split(",")
+        bad = [n for n in names if n not in SCENARIOS]
+        if bad:
+            parser.error(f"--scenario: expected names from {list(SCENARIOS)} or 'all', found {bad}")
+        return
+    if args.ship:
+        return
+    if args.algo is None:
+        parser.error("expected --algo ppo|sac (or --evaluate MODEL, or --ship RUN_DIR)")
+    if args.export and not Path(args.export).is_file():
+        parser.error(f"--export: expected an SB3 checkpoint .zip, found no file at {args.export}")
+    if args.export and args.out is None:
+        parser.error("--export: expected --out RUN_DIR for the exported model")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m agents.train``."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    _check_args(parser, args)
+    try:
+        return _run(parser, args)
+    except InvalidOptionError as e:
+        parser.error(str(e))
+    except ModuleNotFoundError as e:
+        if e.name in ("torch", "stable_baselines3", "tensorboard"):
+            parser.exit(2, f"{parser.prog}: error: {e}\n")
+        raise
+    return 2  # pragma: no cover - parser.error exits
+
+
+def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    if args.ship:
+        for path in ship(args.ship, to=args.ship_to, force=args.force):
+            print(f"wrote {path}")
+        return 0
     if args.evaluate:
+        model = _model_path(parser, args.evaluate)
         names = list(SCENARIOS) if args.scenario == "all" else args.scenario.split(",")
         results = []
         for name in names:
             t0 = time.perf_counter()
-            r = evaluate(
-                args.evaluate, episodes=args.episodes, scenario=name, control_dt=args.control_dt,
-                obs_mode=args.obs_mode, config=args.config,
-            )
+            r = evaluate(model, episodes=args.episodes, scenario=name, control_dt=args.control_dt, obs_mode=args.obs_mode)
             r["wall_s"] = round(time.perf_counter() - t0, 1)
             results.append(r)
             print(json.dumps(r))
         if args.record:
-            path = Path(f"{args.evaluate}.json")
+            path = Path(f"{model}.json")
             meta = json.loads(path.read_text(encoding="utf-8"))
             table = meta.setdefault("evaluation", {})
             for r in results:
@@ -471,19 +683,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                 table[key] = {k: v for k, v in r.items() if k != "wall_s"}
             _write_json(path, meta)
         return 0
-    if args.algo is None:
-        _parser().error("expected --algo ppo|sac (or --evaluate MODEL)")
+    require_rl()
     if args.export:
         path = export_checkpoint(
-            args.algo, args.export, config=args.config, out=args.out, eval_episodes=args.eval_episodes
+            args.algo, args.export, config=args.config, out=args.out, eval_episodes=args.eval_episodes,
+            force=args.force,
         )
-        print(path.read_text(encoding="utf-8"))
-        return 0
-    path = train(
-        args.algo, args.timesteps, args.seed, config=args.config, out=args.out, logdir=args.logdir,
-        tensorboard=args.tensorboard, progress=not args.no_progress, eval_episodes=args.eval_episodes,
-    )
+    else:
+        path = train(
+            args.algo, args.timesteps, args.seed, config=args.config, out=args.out, tensorboard=args.tensorboard,
+            progress=not args.no_progress, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
+            checkpoint_freq=args.checkpoint_freq, force=args.force,
+        )
     print(path.read_text(encoding="utf-8"))
+    print(f"model written to {path.parent}; ship it with: python -m agents.train --ship {path.parent}")
     return 0
 
 

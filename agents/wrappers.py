@@ -1,23 +1,27 @@
-"""Training wrappers: domain randomization and a fixed observation scaling.
+"""Training wrappers: domain randomization, a fixed reward scale and (from ``rip_env.rl``) the
+fixed observation scaling.
 
-Both wrap ``RotaryPendulumExtensible-v0`` for learning only. Deployment goes through
+They wrap ``RotaryPendulumExtensible-v0`` for learning only; each takes plain keyword
+arguments, so rl-zoo's ``env_wrapper`` YAML key can name it (``agents/config/ppo.yml``). Deployment goes through
 ``agents.policy.PolicyAgent``, which folds the observation scale into the exported network, so
 nothing here runs on the hardware path.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import seeding
 from numpy.typing import NDArray
 
 from rip_env.errors import InvalidOptionError
+from rip_env.rl import ScaledObservation
+
+__all__ = ["DomainRandomization", "RandomizationConfig", "RewardScale", "ScaledObservation", "draw_extension"]
 
 EXTENSION_PROFILES = ("constant", "ramp", "step", "sinusoid", "random_steps")
 
@@ -61,7 +65,7 @@ class RandomizationConfig:
 
     @staticmethod
     def from_dict(d: Mapping[str, Any] | None) -> RandomizationConfig:
-        """Build from the ``randomization`` block of ``agents/config/sb3.yaml``."""
+        """Build from the ``DomainRandomization`` block of ``agents/config/ppo.yml``."""
         if d is None:
             return RandomizationConfig(nominal_fraction=1.0)
         known = {"nominal_fraction", "extension_max", "extension_profiles", "params", "sensors", "episode_seconds"}
@@ -123,8 +127,21 @@ class DomainRandomization(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], 
     by the caller take precedence over the drawn ones (an evaluation can pin a scenario).
     """
 
-    def __init__(self, env: gym.Env[Any, Any], config: RandomizationConfig) -> None:
+    def __init__(
+        self, env: gym.Env[Any, Any], config: RandomizationConfig | Mapping[str, Any] | None = None,
+        **fields: Any,
+    ) -> None:
+        """``config`` a ``RandomizationConfig`` or its mapping form; or its fields as keyword
+        arguments (rl-zoo's ``env_wrapper`` form). ``episode_seconds`` defaults to the env's."""
         super().__init__(env)
+        if not isinstance(config, RandomizationConfig):
+            d = {**dict(config or {}), **fields}
+            seconds = getattr(env.unwrapped, "episode_seconds", None)
+            if "episode_seconds" not in d and seconds is not None:
+                d["episode_seconds"] = seconds
+            config = RandomizationConfig.from_dict(d)
+        elif fields:
+            raise InvalidOptionError(f"DomainRandomization: expected a config or fields, found both ({sorted(fields)})")
         self.config = config
 
     def draw_options(self) -> dict[str, Any]:
@@ -152,26 +169,16 @@ class DomainRandomization(gym.Wrapper[NDArray[np.float32], NDArray[np.float32], 
         return self.env.reset(options=drawn)
 
 
-class ScaledObservation(gym.ObservationWrapper[NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]):
-    """Multiply each observation component by a fixed factor (no running statistics).
+class RewardScale(gym.RewardWrapper[NDArray[np.float32], NDArray[np.float32]], gym.utils.RecordConstructorArgs):
+    """Multiply the reward by a fixed positive ``scale`` (training envs only; SAC's entropy term
+    would swamp the env's ~0.02 per 10 ms step)."""
 
-    A fixed scale keeps the exported policy a pure function of the observation: the scale is
-    folded into the first layer (``agents.numpy_policy``), and nothing needs to be carried
-    between training and deployment but the weights.
-    """
+    def __init__(self, env: gym.Env[Any, Any], scale: float) -> None:
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not (np.isfinite(scale) and scale > 0):
+            raise InvalidOptionError(f"RewardScale.scale: expected a positive number, found {scale!r}")
+        gym.utils.RecordConstructorArgs.__init__(self, scale=float(scale))
+        gym.RewardWrapper.__init__(self, env)
+        self.scale = float(scale)
 
-    def __init__(self, env: gym.Env[Any, Any], scale: Sequence[float]) -> None:
-        super().__init__(env)
-        s = np.asarray(scale, dtype=np.float64)
-        box = env.observation_space
-        if not isinstance(box, spaces.Box) or s.shape != box.shape or not np.all(np.isfinite(s)) or np.any(s <= 0):
-            raise InvalidOptionError(
-                f"obs_scale: expected {getattr(box, 'shape', '?')} positive finite factors, found {list(scale)!r}"
-            )
-        self.scale = s
-        self.observation_space = spaces.Box(
-            (box.low * s).astype(np.float32), (box.high * s).astype(np.float32), dtype=np.float32
-        )
-
-    def observation(self, observation: NDArray[np.float32]) -> NDArray[np.float32]:
-        return (observation * self.scale).astype(np.float32)
+    def reward(self, reward: Any) -> float:
+        return self.scale * float(reward)

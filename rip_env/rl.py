@@ -1,7 +1,7 @@
 """``RotaryPendulumExtensibleRL-v0``: the env as the shipped learned policies were trained on it.
 
 ``gym.make("RotaryPendulumExtensibleRL-v0")`` is ``RotaryPendulumExtensible-v0`` with the
-settings of ``agents/config/sb3.yaml``: a 10 ms control period (10 physics steps of 1 ms),
+settings of ``agents/config/ppo.yml``: a 10 ms control period (10 physics steps of 1 ms),
 the ``"state"`` observation, realistic sensors, 20 s episodes, and the observation multiplied
 by the fixed factors ``OBS_SCALE`` (``ScaledObservation``). The action is the motor current
 [A] in [-10, 10], as in training: the shipped SB3 zips were trained on that action space, and
@@ -33,7 +33,7 @@ from rip_env.errors import InvalidOptionError
 
 RL_ENV_ID = "RotaryPendulumExtensibleRL-v0"
 OBS_SCALE: tuple[float, ...] = (1.0, 0.2, 5.0, 0.5, 2.0, 0.1)
-"""Factors on [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s, d m, i A] (``agents/config/sb3.yaml``)."""
+"""Factors on [θ1 rad, θ̇1 rad/s, θ2 rad, θ̇2 rad/s, d m, i A] (``agents/config/ppo.yml``)."""
 RL_DEFAULTS: dict[str, Any] = {
     "obs_mode": "state",
     "control_dt": 0.01,
