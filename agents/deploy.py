@@ -122,6 +122,7 @@ def deploy(
     env = gym.make(
         rip_env.ENV_ID, backend="hardware", port=port, obs_mode=obs_mode, task=task,
         control_dt=control_dt, place=place, log_path=log_path, max_episode_steps=steps_max,
+        episode_seconds=None,  # the run lasts `seconds`, not the env's default 20 s
         **(backend_kwargs or {}),
     )
     backend: Any = env.unwrapped.backend  # the HardwareBackend, for its timing histories
