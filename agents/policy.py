@@ -187,16 +187,34 @@ def load_metadata(model: str | Path) -> dict[str, Any]:
 
 
 def load_agent(model: str | Path, *, obs_mode: str, control_dt: float) -> PolicyAgent:
-    """A ``PolicyAgent`` from ``model.npz`` and ``model.json`` (path without suffix)."""
+    """A ``PolicyAgent`` from ``model.json`` and ``model.npz`` (path without suffix), or, without
+    the ``.npz``, from the SB3 ``model.zip`` exported on the fly (needs the rl extra)."""
     meta = load_metadata(model)
     if meta.get("obs_mode") != "state":
         raise InvalidOptionError(f"model {model}: expected a policy trained on obs_mode 'state', found {meta.get('obs_mode')!r}")
     weights = Path(f"{model}.npz")
-    if not weights.exists():
-        raise InvalidOptionError(f"model: expected weights at {weights}, found no such file")
-    return PolicyAgent(
-        NumpyPolicy.load(weights), obs_mode=obs_mode, control_dt=control_dt, policy_dt=float(meta["control_dt"])
-    )
+    if weights.exists():
+        policy = NumpyPolicy.load(weights)
+    elif Path(f"{model}.zip").exists():
+        policy = _export_zip(Path(f"{model}.zip"), meta)
+    else:
+        raise InvalidOptionError(f"model: expected weights at {weights} or an SB3 {model}.zip, found neither")
+    return PolicyAgent(policy, obs_mode=obs_mode, control_dt=control_dt, policy_dt=float(meta["control_dt"]))
+
+
+def _export_zip(path: Path, meta: dict[str, Any]) -> NumpyPolicy:
+    """The numpy export of the SB3 model at ``path`` (its algorithm and scale from ``meta``)."""
+    algo = meta.get("algo")
+    if algo not in ("ppo", "sac"):
+        raise InvalidOptionError(f"model {path}: expected metadata 'algo' 'ppo' or 'sac', found {algo!r}")
+    try:
+        import stable_baselines3 as sb3
+    except ImportError as e:
+        raise ModuleNotFoundError(
+            f"loading {path} needs stable-baselines3; pip install -e \".[rl]\"", name="stable_baselines3"
+        ) from e
+    model = (sb3.PPO if algo == "ppo" else sb3.SAC).load(path, device="cpu")
+    return NumpyPolicy.from_sb3(model, meta["obs_scale"])
 
 
 def _make(name: str, obs_mode: str, control_dt: float, model: str | Path | None) -> PolicyAgent:

@@ -28,7 +28,7 @@ from agents.base import Agent
 from agents.registry import AGENTS, make_agent
 from benchmarks import metrics
 from benchmarks.reference import REFERENCE_AGENT, ReferenceLQR
-from benchmarks.scenarios import disturbance, get_scenario
+from benchmarks.scenarios import Scenario, disturbance, get_scenario
 from rip_env import ENV_ID
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.params import PlantParams
@@ -58,7 +58,13 @@ METRIC_NAMES: tuple[str, ...] = (
 
 @dataclass(frozen=True)
 class AgentSpec:
-    """How to build an agent: its registry name and the env it needs."""
+    """How to build an agent: its name and the env it needs.
+
+    ``name`` is a name of ``agents.registry``, ``reference-lqr``, ``module:factory`` (a
+    factory ``f(*, obs_mode, control_dt, params) -> Agent`` as the registry's, imported in each
+    worker) or the path of a model (``MODEL.zip``, ``MODEL.json`` or ``MODEL`` without suffix,
+    with ``MODEL.json`` and ``MODEL.npz`` or an SB3 ``MODEL.zip`` beside it, as
+    ``python -m agents.train`` writes them)."""
 
     name: str
     obs_mode: str
@@ -81,6 +87,9 @@ class EpisodeSpec:
     """Return the decimated trajectory (for the time-series plots)."""
     record_period: float = 0.005
     """Sample period of the returned trajectory [s]."""
+    scenario_def: Scenario | None = None
+    """The scenario itself when it is not one of ``benchmarks.scenarios.SCENARIOS`` (a
+    ``--scenario-file`` entry): it travels with the spec to the workers."""
 
 
 @dataclass
@@ -106,17 +115,58 @@ def nominal_params() -> PlantParams:
     return PlantParams()
 
 
-def build_agent(spec: AgentSpec) -> Agent:
-    """A fresh agent for ``spec`` (``reference-lqr`` or a name of ``agents.registry``)."""
-    if spec.name == REFERENCE_AGENT:
-        return ReferenceLQR(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params())
-    return make_agent(
-        spec.name, obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params()
+MODEL_SUFFIXES = (".zip", ".json", ".npz")
+
+
+def agent_kind(name: str) -> str:
+    """``"registry"``, ``"reference"``, ``"model"`` (a model path) or ``"factory"``
+    (``module:factory``); raises ``InvalidOptionError`` for anything else."""
+    if name == REFERENCE_AGENT:
+        return "reference"
+    if name in AGENTS:
+        return "registry"
+    if model_path(name) is not None:
+        return "model"
+    module, sep, attr = name.partition(":")
+    if sep and module and attr.isidentifier() and all(p.isidentifier() for p in module.split(".")):
+        return "factory"
+    raise InvalidOptionError(
+        f"agent: expected one of {known_agents()}, module:factory or a model path "
+        f"(MODEL.zip with MODEL.json), found {name!r}"
     )
 
 
+def model_path(name: str) -> str | None:
+    """The model path without suffix if ``name`` names a model whose ``.json`` exists."""
+    from pathlib import Path
+
+    p = Path(name)
+    base = p.with_suffix("") if p.suffix in MODEL_SUFFIXES else p
+    if Path(f"{base}.json").is_file() and (Path(f"{base}.npz").is_file() or Path(f"{base}.zip").is_file()):
+        return str(base)
+    return None
+
+
+def build_agent(spec: AgentSpec) -> Agent:
+    """A fresh agent for ``spec`` (``AgentSpec.name``'s four forms)."""
+    kind = agent_kind(spec.name)
+    if kind == "reference":
+        return ReferenceLQR(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params())
+    if kind == "registry":
+        return make_agent(
+            spec.name, obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params()
+        )
+    if kind == "model":
+        from agents.policy import load_agent
+
+        return load_agent(str(model_path(spec.name)), obs_mode=spec.obs_mode, control_dt=spec.control_dt)
+    module, _, attr = spec.name.partition(":")
+    factory = getattr(importlib.import_module(module), attr)
+    return factory(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params())
+
+
 def known_agents() -> list[str]:
-    """Every name ``--agents`` accepts: the registry's and the reference."""
+    """Every agent name ``--agents`` accepts besides module:factory and model paths."""
     return [*AGENTS, REFERENCE_AGENT]
 
 
@@ -132,14 +182,15 @@ def resolve_agent(name: str) -> tuple[AgentSpec | None, str | None]:
     (spec, None) when the agent can run, (None, note) with a one-line reason when it cannot
     (its module is not importable yet, its model file is missing, it refuses every setting).
     """
-    if name != REFERENCE_AGENT:
-        if name not in AGENTS:
-            raise InvalidOptionError(f"agent: expected one of {known_agents()}, found {name!r}")
-        module = AGENTS[name].split(":")[0]
+    kind = agent_kind(name)
+    if kind in ("registry", "factory"):
+        module, _, attr = (AGENTS[name] if kind == "registry" else name).partition(":")
         try:
-            importlib.import_module(module)
+            mod = importlib.import_module(module)
         except ImportError as e:
             return None, f"skipped {name}: {module} is not importable ({e})"
+        if not callable(getattr(mod, attr, None)):
+            return None, f"skipped {name}: {module} has no factory {attr!r}"
     last: Exception | None = None
     for dt in CONTROL_DTS_TRIED:
         for obs_mode in OBS_MODES_TRIED:
@@ -166,14 +217,15 @@ def _vector_attr(agent: Any, name: str, size: int) -> NDArray[np.float64] | None
 
 def run_episode(spec: EpisodeSpec) -> EpisodeResult:
     """Roll out one episode of ``spec`` and compute its metrics (module docstring)."""
-    scenario = get_scenario(spec.scenario)
+    scenario = spec.scenario_def if spec.scenario_def is not None else get_scenario(spec.scenario)
     dt = spec.agent.control_dt
     n_max = int(round(spec.duration / dt))
     if n_max < 1:
         raise InvalidOptionError(
             f"duration: expected at least one control period ({dt} s), found {spec.duration!r} s"
         )
-    env = gym.make(ENV_ID, obs_mode=spec.agent.obs_mode, control_dt=dt, max_episode_steps=n_max)
+    env = gym.make(ENV_ID, obs_mode=spec.agent.obs_mode, control_dt=dt, max_episode_steps=n_max,
+                   episode_seconds=None)
     agent = build_agent(spec.agent)
     obs, info = env.reset(seed=spec.seed, options=scenario.reset_options())
     agent.reset()

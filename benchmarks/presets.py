@@ -6,7 +6,10 @@ preset     scenarios                                    seeds  horizon  purpose
 default    the eight of the README                      10     20 s     the README table,
                                                                         < 5 min on 2 cores
 full       the eight                                    30     20 s     the complete grid
-tiny       the eight                                    1      2 s      tests, smoke runs
+tiny       the eight                                    1      6 s      tests, smoke runs:
+                                                                        every scenario's
+                                                                        first event (≤ 5 s)
+                                                                        happens
 =========  ===========================================  =====  =======  ==================
 
 Every preset compares the same agents: the fixed nominal LQR, the self-tuning LQR, the PPO
@@ -65,7 +68,9 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "default": Preset("default", AGENTS_COMPARED, README_SCENARIOS, tuple(range(10)), 20.0),
     "full": Preset("full", AGENTS_COMPARED, README_SCENARIOS, tuple(range(30)), 20.0),
-    "tiny": Preset("tiny", AGENTS_COMPARED, README_SCENARIOS, (0,), 2.0),
+    # 6 s: one second past the latest first event of the README scenarios (the steps at 5 s,
+    # benchmarks.scenarios.first_event), so no tiny row is an episode where nothing happened.
+    "tiny": Preset("tiny", AGENTS_COMPARED, README_SCENARIOS, (0,), 6.0),
 }
 
 

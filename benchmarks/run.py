@@ -11,7 +11,14 @@ scenarios × 10 seeds, 20 s episodes), prints the comparison in markdown and wri
 - ``timeseries_<scenario>.png``: the first seed's episode of every agent;
 - ``metrics.png``: the key metrics across agents and scenarios.
 
-See ``docs/benchmarks.md`` for the scenarios and the metrics.
+``--agents`` takes registry names, ``module:factory`` (your own agent factory, called as the
+registry's: ``f(*, obs_mode, control_dt, params) -> Agent``) and model paths (``MODEL.zip``
+with ``MODEL.json`` beside it, as ``python -m agents.train`` writes into its run directory);
+``--scenario-file FILE.yml`` adds scenarios (``benchmarks.scenarios.load_scenarios``).
+
+``benchmarks/`` is not installed by ``pip install rip-env``: run it from a checkout of the
+repository (``python benchmarks/run.py`` or ``python -m benchmarks.run`` at its root). See
+``docs/benchmarks.md`` for the scenarios and the metrics.
 """
 
 from __future__ import annotations
@@ -38,10 +45,10 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from benchmarks import report  # noqa: E402
-from benchmarks.episode import EpisodeSpec, known_agents, resolve_agent  # noqa: E402
+from benchmarks.episode import EpisodeSpec, agent_kind, known_agents, resolve_agent  # noqa: E402
 from benchmarks.executors import EXECUTORS, run_grid  # noqa: E402
 from benchmarks.presets import BOUND_AGENTS, PRESETS, get_preset  # noqa: E402
-from benchmarks.scenarios import SCENARIOS, get_scenario, help_text  # noqa: E402
+from benchmarks.scenarios import SCENARIOS, Scenario, help_text, load_scenarios  # noqa: E402
 from rip_env.errors import InvalidOptionError  # noqa: E402
 
 DEFAULT_OUT = Path("results/benchmark")
@@ -87,17 +94,24 @@ def build_parser() -> argparse.ArgumentParser:
             f"presets:\n{presets}\n\nscenarios:\n{help_text()}\n\n"
             f"agents: {', '.join(known_agents())}\n"
             "  (oracle-lqr knows the true σ: an upper bound; reference-lqr is the benchmark's\n"
-            "  own nominal LQR for tests, not in any preset)\n\n"
+            "  own nominal LQR for tests, not in any preset), or mypkg.mod:factory, or a\n"
+            "  model path (runs/ppo-seed0/ppo.zip with its .json)\n\n"
+            "Needs a checkout of the repository (benchmarks/ is not part of the installed\n"
+            "package).\n\n"
             "An agent whose module is not importable or that cannot be built is skipped with a\n"
             "one-line note. See docs/benchmarks.md for the metrics."
         ),
     )
     parser.add_argument("--preset", default="default", choices=list(PRESETS),
                         help="grid to run (default: %(default)s)")
-    parser.add_argument("--agents", nargs="+", metavar="NAME",
-                        help="agents to compare, comma- or space-separated (default: the preset's)")
+    parser.add_argument("--agents", nargs="+", metavar="AGENT",
+                        help="agents to compare, comma- or space-separated: names, module:factory or "
+                             "model paths (default: the preset's)")
     parser.add_argument("--scenarios", nargs="+", metavar="NAME",
-                        help="scenarios to run, comma- or space-separated (default: the preset's)")
+                        help="scenarios to run, comma- or space-separated (default: the preset's, or "
+                             "every scenario of --scenario-file)")
+    parser.add_argument("--scenario-file", type=Path, metavar="FILE.yml",
+                        help="YAML mapping of scenario name → {extension, description, sensors, pushes}")
     parser.add_argument("--seeds", type=parse_seeds, metavar="N|LIST|RANGE",
                         help="seeds: a count (10 → 0..9), a list (3,7) or a range (10-19)")
     parser.add_argument("--duration", type=float, metavar="SECONDS",
@@ -117,35 +131,62 @@ def build_parser() -> argparse.ArgumentParser:
 
 def make_specs(
     agents: Sequence[Any], scenarios: Sequence[str], seeds: Sequence[int], duration: float,
-    record_period: float,
+    record_period: float, extra: dict[str, Scenario] | None = None,
 ) -> list[EpisodeSpec]:
-    """The grid, scenario-major; the first seed of every cell records its trajectory."""
+    """The grid, scenario-major; the first seed of every cell records its trajectory.
+    ``extra`` scenarios (from a file) travel inside their specs."""
+    extra = extra or {}
     specs = []
     for scenario in scenarios:
         for agent in agents:
             for seed in seeds:
                 specs.append(
                     EpisodeSpec(len(specs), agent, scenario, seed, duration,
-                                record=seed == seeds[0], record_period=record_period)
+                                record=seed == seeds[0], record_period=record_period,
+                                scenario_def=extra.get(scenario))
                 )
     return specs
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; returns the exit status (0, or 2 when nothing could run)."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     started = time.perf_counter()
+    scenarios: dict[str, Scenario] = dict(SCENARIOS)
+    extra: dict[str, Scenario] = {}
+    if args.scenario_file is not None:
+        try:
+            extra = load_scenarios(args.scenario_file)
+        except InvalidOptionError as e:
+            parser.error(f"--scenario-file: {e}")
+        scenarios.update(extra)
+    chosen = _names(args.scenarios)
+    if chosen is None and extra:
+        chosen = tuple(extra)
     preset = get_preset(args.preset).with_overrides(
-        agents=_names(args.agents), scenarios=_names(args.scenarios), seeds=args.seeds,
-        duration=args.duration,
+        agents=_names(args.agents), scenarios=chosen, seeds=args.seeds, duration=args.duration,
     )
-    for s in preset.scenarios:
-        get_scenario(s)
-    unknown = [a for a in preset.agents if a not in known_agents()]
+    unknown_scenarios = [s for s in preset.scenarios if s not in scenarios]
+    if unknown_scenarios:
+        parser.error(f"--scenarios: expected names from {list(scenarios)}, found {unknown_scenarios}")
+    unknown = []
+    for a in preset.agents:
+        try:
+            agent_kind(a)
+        except InvalidOptionError:
+            unknown.append(a)
     if unknown:
-        raise InvalidOptionError(f"--agents: expected names from {known_agents()}, found {unknown}")
-    if not preset.duration > 0:
-        raise InvalidOptionError(f"--duration: expected > 0 s, found {preset.duration!r}")
+        parser.error(
+            f"--agents: expected names from {known_agents()}, module:factory or model paths "
+            f"(MODEL.zip with MODEL.json), found {unknown}"
+        )
+    if not (preset.duration > 0 and preset.duration < float("inf")):
+        parser.error(f"--duration: expected a positive number of seconds, found {preset.duration!r}")
+    if args.workers < 1:
+        parser.error(f"--workers: expected an integer >= 1, found {args.workers}")
+    if args.ray_address is not None and args.executor != "ray":
+        parser.error("--ray-address: expected --executor ray with it, found --executor local")
 
     notes: list[str] = []
     agent_specs = []
@@ -161,7 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
     specs = make_specs(agent_specs, preset.scenarios, preset.seeds, preset.duration,
-                       preset.record_period)
+                       preset.record_period, extra)
     print(
         f"{len(agent_specs)} agents × {len(preset.scenarios)} scenarios × {len(preset.seeds)} "
         f"seeds × {preset.duration:g} s = {len(specs)} episodes on {args.executor} "
@@ -182,7 +223,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         + (f" {' '.join(argv)}" if argv else (" " + " ".join(sys.argv[1:]) if sys.argv[1:] else ""))
         + "`"
     )
-    descriptions = {name: SCENARIOS[name].description for name in preset.scenarios}
+    descriptions = {name: scenarios[name].description for name in preset.scenarios}
     text = report.markdown_report(rows, descriptions, BOUND_AGENTS, header, notes)
 
     out: Path = args.out
@@ -196,7 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         for scenario in preset.scenarios:
             rep = [r for r in results if r.spec.scenario == scenario and r.trajectory is not None]
-            title = f"{scenario}: {SCENARIOS[scenario].description} (seed {preset.seeds[0]})"
+            title = f"{scenario}: {scenarios[scenario].description} (seed {preset.seeds[0]})"
             figures.append(plots.timeseries_figure(rep, title, out / f"timeseries_{scenario}.png",
                                                    BOUND_AGENTS))
         figures.append(plots.metrics_figure(rows, out / "metrics.png", BOUND_AGENTS))

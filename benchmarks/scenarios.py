@@ -33,12 +33,17 @@ step-push       the step to 0.60 m at t = 2 s, then three 0.1 s pushes of +2, �
 sensor-stress   1024-count encoders, 0.10 A current noise, 0.05 A offset, one-sample
                 measurement delay, and a step 0 → 0.50 m at t = 5 s
 ==============  ============================================================================
+
+More scenarios come from a YAML file (``benchmarks/run.py --scenario-file FILE``,
+``load_scenarios``); ``first_event`` gives the time a scenario starts to do something (the
+``tiny`` preset's episodes reach every first event).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -139,6 +144,105 @@ def disturbance(scenario: Scenario, n_steps: int, control_dt: float) -> NDArray[
     for start, duration, current in scenario.pushes:
         w[(t >= start - 1e-9) & (t < start + duration - 1e-9)] += current
     return w
+
+
+def first_event(scenario: Scenario) -> float | None:
+    """Time [s] of the scenario's first event: the start of an extension move (ramp ``t0``,
+    step ``at``, the first random step, a sinusoid or a nonzero constant from t = 0) or of a
+    push; ``None`` for a scenario where nothing happens (constant 0, no push)."""
+    e = scenario.extension
+    profile = e.get("profile", "constant")
+    times: list[float] = [float(p[0]) for p in scenario.pushes]
+    if profile == "constant":
+        if float(e.get("value", 0.0)) != 0.0:
+            times.append(0.0)
+    elif profile == "ramp":
+        times.append(float(e.get("t0", 0.0)))
+    elif profile == "step":
+        times.append(float(e.get("at", 0.0)))
+    elif profile == "random_steps":
+        times.append(float(e.get("interval", 0.0)))
+    else:  # sinusoid and anything that moves from the start
+        times.append(0.0)
+    return min(times) if times else None
+
+
+_SCENARIO_KEYS = ("description", "extension", "sensors", "pushes")
+
+
+def scenario_from_dict(name: str, d: Any) -> Scenario:
+    """A ``Scenario`` from its mapping form (a YAML entry): ``extension`` (a number [m] or a
+    profile mapping, ``rip_env.extension``), optional ``description``, ``sensors``
+    (``SensorParams`` field overrides) and ``pushes`` (a list of [start s, duration s, current A]).
+
+    The extension profile and the sensor fields are checked by building an env and resetting
+    it with the scenario's options, so a bad entry fails here, not in a worker.
+    """
+    if not isinstance(d, Mapping):
+        raise InvalidOptionError(f"scenario {name!r}: expected a mapping, found {d!r}")
+    unknown = sorted(set(d) - set(_SCENARIO_KEYS))
+    if unknown:
+        raise InvalidOptionError(f"scenario {name!r}: unknown key(s) {unknown}; expected some of {list(_SCENARIO_KEYS)}")
+    if "extension" not in d:
+        raise InvalidOptionError(f"scenario {name!r}: expected an 'extension' (m or a profile mapping), found none")
+    ext = d["extension"]
+    extension = {"profile": "constant", "value": float(ext)} if isinstance(ext, (int, float)) else ext
+    if not isinstance(extension, Mapping):
+        raise InvalidOptionError(f"scenario {name!r}: expected extension as a number or a mapping, found {ext!r}")
+    sensors = d.get("sensors") or {}
+    if not isinstance(sensors, Mapping):
+        raise InvalidOptionError(f"scenario {name!r}: expected sensors as a mapping of fields, found {sensors!r}")
+    pushes = []
+    for p in d.get("pushes") or []:
+        try:
+            start, duration, current = (float(v) for v in p)
+        except (TypeError, ValueError) as e:
+            raise InvalidOptionError(
+                f"scenario {name!r}: expected pushes as [start s, duration s, current A] triples, found {p!r}"
+            ) from e
+        if not (start >= 0 and duration > 0 and np.isfinite(current)):
+            raise InvalidOptionError(f"scenario {name!r}: expected start >= 0, duration > 0, finite current, found {p!r}")
+        pushes.append((start, duration, current))
+    scenario = Scenario(name, str(d.get("description", name)), dict(extension), dict(sensors), tuple(pushes))
+    _check_options(scenario)
+    return scenario
+
+
+def _check_options(scenario: Scenario) -> None:
+    import gymnasium as gym
+
+    import rip_env
+
+    env = gym.make(rip_env.ENV_ID)
+    try:
+        env.reset(seed=0, options=scenario.reset_options())
+    except ValueError as e:
+        raise InvalidOptionError(f"scenario {scenario.name!r}: {e}") from e
+    finally:
+        env.close()
+
+
+def load_scenarios(path: str | Path) -> dict[str, Scenario]:
+    """The scenarios of a YAML file: a mapping of name → ``scenario_from_dict`` entry, e.g.::
+
+        slow-ramp:
+          description: ramp 0 → 0.5 m over 15 s from t = 1 s
+          extension: {profile: ramp, start: 0.0, end: 0.5, t0: 1.0, duration: 15.0}
+        noisy:
+          extension: 0.3
+          sensors: {current_noise_std: 0.08}
+          pushes: [[5.0, 0.1, 2.0]]
+    """
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidOptionError(f"scenario file: expected a YAML file, found no file at {path}")
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    if not isinstance(data, Mapping) or not data:
+        raise InvalidOptionError(f"scenario file {path}: expected a mapping of scenario names, found {data!r}")
+    return {str(name): scenario_from_dict(str(name), entry) for name, entry in data.items()}
 
 
 def get_scenario(name: str) -> Scenario:

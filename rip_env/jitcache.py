@@ -17,13 +17,30 @@ function that takes ``source_stamp(those modules)`` and names it in the kernel's
     kernel = _entry_points(source_stamp(other_module))
 
 An edit of any listed module then changes the stamp, and numba compiles afresh.
+
+First use: when a kernel of ``rip_env`` or ``agents`` is compiled rather than loaded from
+numba's cache (a new install, an edited source, an empty ``NUMBA_CACHE_DIR``), the
+``"rip_env"`` logger says so once per process, at WARNING level, so that the pause of tens of
+seconds that follows is explained (Python prints it to stderr unless logging is configured;
+``logging.getLogger("rip_env").setLevel(logging.ERROR)`` silences it). A warm cache loads
+without the notice. It comes from numba's ``"numba:compile"`` event, which numba fires only
+when a kernel is actually compiled.
 """
 
 from __future__ import annotations
 
 import hashlib
+import logging
 from pathlib import Path
 from types import ModuleType
+from typing import Any
+
+COMPILE_NOTICE = (
+    "rip_env: compiling numba kernels for the first time (cold cache); this takes tens of seconds "
+    "once, later runs load them from numba's cache"
+)
+_PACKAGES = ("rip_env", "agents", "benchmarks")
+_noticed = False
 
 
 def source_stamp(*modules: ModuleType) -> str:
@@ -35,3 +52,36 @@ def source_stamp(*modules: ModuleType) -> str:
             raise ValueError(f"source_stamp: expected a module with a source file, found {module!r}")
         h.update(Path(path).read_bytes())
     return h.hexdigest()
+
+
+def _is_ours(dispatcher: Any) -> bool:
+    module = getattr(getattr(dispatcher, "py_func", None), "__module__", "") or ""
+    return module.split(".")[0] in _PACKAGES
+
+
+def install_compile_notice() -> None:
+    """Log ``COMPILE_NOTICE`` once per process when numba starts compiling one of our kernels
+    (idempotent; see the module docstring)."""
+    try:
+        from numba.core import event
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return
+
+    class _Notice(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            global _noticed
+            if not _noticed and _is_ours((ev.data or {}).get("dispatcher")):
+                _noticed = True
+                logging.getLogger("rip_env").warning(COMPILE_NOTICE)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    global _listener
+    if _listener is None:
+        _listener = _Notice()
+        event.register("numba:compile", _listener)
+
+
+_listener: Any = None
+install_compile_notice()

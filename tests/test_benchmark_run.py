@@ -79,11 +79,111 @@ def test_an_agent_that_is_not_importable_is_skipped_with_a_note(
     assert "| ghost" not in out and f"| {REFERENCE_AGENT} |" in out
 
 
-def test_unknown_names_are_refused() -> None:
-    with pytest.raises(InvalidOptionError, match="expected one of"):
-        run.main(["--scenarios", "no-such-scenario", "--out", "/nonexistent"])
-    with pytest.raises(InvalidOptionError, match="expected names from"):
-        run.main(["--agents", "no-such-agent", "--out", "/nonexistent"])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--scenarios", "no-such-scenario"], "--scenarios: expected names from"),
+        (["--agents", "no-such-agent"], "--agents: expected names from"),
+        (["--agents", "not a module:make"], "--agents: expected names from"),
+        (["--duration", "-1"], "--duration: expected a positive number of seconds, found -1.0"),
+        (["--workers", "0"], "--workers: expected an integer >= 1, found 0"),
+        (["--seeds", "x"], "expected a count (5), a list (3,7,11) or a range (10-19)"),
+        (["--scenario-file", "no/such.yml"], "--scenario-file: scenario file: expected a YAML file"),
+        (["--ray-address", "auto"], "--ray-address: expected --executor ray"),
+    ],
+)
+def test_cli_mistakes_are_argparse_errors(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as e:
+        run.main([*argv, "--out", "/nonexistent"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: benchmarks/run.py" in err and message in err
+
+
+def _small(tmp_path: Path, *args: str) -> list[str]:
+    return [*args, "--seeds", "1", "--duration", "0.3", "--workers", "1", "--quiet", "--no-plots",
+            "--out", str(tmp_path / "out")]
+
+
+def test_an_agent_factory_from_outside_the_registry(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "my_bench_agents.py").write_text(
+        "from benchmarks.reference import ReferenceLQR\n"
+        "def make(*, obs_mode, control_dt, params):\n"
+        "    return ReferenceLQR(obs_mode=obs_mode, control_dt=control_dt, params=params)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    assert run.main(_small(tmp_path, "--agents", "my_bench_agents:make", "--scenarios", "nominal")) == 0
+    out = capsys.readouterr().out
+    assert "| my_bench_agents:make |" in out
+    # a module without that factory is skipped with a note, not a traceback
+    assert run.main(_small(tmp_path, "--agents", f"my_bench_agents:nope,{REFERENCE_AGENT}",
+                           "--scenarios", "nominal")) == 0
+    assert "note: skipped my_bench_agents:nope: my_bench_agents has no factory 'nope'" in capsys.readouterr().out
+
+
+def test_a_model_path_as_agent(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    models = Path(__file__).resolve().parents[1] / "agents" / "models"
+    # an SB3 zip with its json (no numpy export beside it): exported when the agent is built
+    pytest.importorskip("stable_baselines3")
+    for suffix in (".zip", ".json"):
+        shutil.copyfile(models / f"ppo{suffix}", tmp_path / f"mine{suffix}")
+    zip_path = str(tmp_path / "mine.zip")
+    assert run.main(_small(tmp_path, "--agents", f"{zip_path},{models / 'ppo.zip'}", "--scenarios", "nominal")) == 0
+    out = capsys.readouterr().out
+    assert f"| {zip_path} |" in out and f"| {models / 'ppo.zip'} |" in out
+    with (tmp_path / "out" / "episodes.csv").open() as f:
+        rows = {r["agent"]: r for r in csv.DictReader(f)}
+    # the same policy, from the zip or from the shipped npz: the same episode
+    assert rows[zip_path]["time_upright"] == rows[str(models / "ppo.zip")]["time_upright"]
+    assert float(rows[zip_path]["ise_theta2"]) == pytest.approx(float(rows[str(models / "ppo.zip")]["ise_theta2"]), rel=1e-3)
+
+
+def test_scenarios_from_a_yaml_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "mine.yml"
+    path.write_text(
+        "half-step:\n"
+        "  description: step 0 → 0.3 m at 0.1 s\n"
+        "  extension: {profile: step, start: 0.0, end: 0.3, at: 0.1}\n"
+        "noisy:\n"
+        "  extension: 0.2\n"
+        "  sensors: {current_noise_std: 0.08}\n"
+        "  pushes: [[0.1, 0.05, 1.0]]\n"
+    )
+    assert run.main(_small(tmp_path, "--agents", REFERENCE_AGENT, "--scenario-file", str(path))) == 0
+    table = (tmp_path / "out" / "table.md").read_text()
+    assert "### half-step: step 0 → 0.3 m at 0.1 s" in table and "### noisy: noisy" in table
+    with (tmp_path / "out" / "episodes.csv").open() as f:
+        assert sorted(r["scenario"] for r in csv.DictReader(f)) == ["half-step", "noisy"]
+    # a file scenario next to a built-in one
+    assert run.main(_small(tmp_path, "--agents", REFERENCE_AGENT, "--scenario-file", str(path),
+                           "--scenarios", "nominal,noisy")) == 0
+    bad = tmp_path / "bad.yml"
+    for text, message in (
+        ("x:\n  extension: {profile: wobble}\n", "scenario 'x': "),
+        ("x:\n  extension: 0.1\n  colour: red\n", "scenario 'x': unknown key(s) ['colour']"),
+        ("x:\n  extension: 0.1\n  sensors: {noise: 1}\n", "scenario 'x': reset options: unknown SensorParams field(s) ['noise']"),
+        ("x:\n  extension: 0.1\n  pushes: [[1, 2]]\n", "scenario 'x': expected pushes as [start s, duration s, current A]"),
+    ):
+        bad.write_text(text)
+        with pytest.raises(SystemExit):
+            run.main(_small(tmp_path, "--scenario-file", str(bad)))
+        assert message in capsys.readouterr().err
+
+
+def test_tiny_preset_reaches_an_event_of_every_scenario() -> None:
+    from benchmarks.scenarios import first_event
+
+    preset = get_preset("tiny")
+    for name in preset.scenarios:
+        t = first_event(SCENARIOS[name])
+        assert t is None or t < preset.duration, (name, t, preset.duration)
+    assert [n for n in preset.scenarios if first_event(SCENARIOS[n]) is None] == ["nominal"]
 
 
 def test_seed_syntax() -> None:

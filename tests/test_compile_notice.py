@@ -1,0 +1,33 @@
+"""A one-line notice while numba compiles our kernels with a cold cache, none with a warm one
+(issue 13, point 5). Fresh interpreters with their own, initially empty NUMBA_CACHE_DIR."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+from rip_env.jitcache import COMPILE_NOTICE
+
+ROOT = Path(__file__).resolve().parents[1]
+# A small cached kernel: compiling it cold takes about a second.
+SCRIPT = "import numpy as np\nfrom rip_env.core import first_nonfinite\nprint(first_nonfinite(np.zeros((1, 3))))\n"
+
+
+def _run(cache: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    env.pop("NUMBA_DISABLE_JIT", None)
+    return subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_notice_once_with_a_cold_cache_and_none_with_a_warm_one(tmp_path: Path) -> None:
+    cold = _run(tmp_path)
+    assert cold.returncode == 0, cold.stderr
+    assert cold.stdout.strip() == "-1"
+    assert cold.stderr.count(COMPILE_NOTICE) == 1, cold.stderr
+    assert len(cold.stderr.strip().splitlines()) == 1, cold.stderr  # one line, nothing else
+    warm = _run(tmp_path)
+    assert warm.returncode == 0 and warm.stdout.strip() == "-1"
+    assert COMPILE_NOTICE not in warm.stderr, warm.stderr
