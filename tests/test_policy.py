@@ -256,6 +256,33 @@ def test_evaluate_policy_runs_with_the_policy_agent(algo: str) -> None:
     venv.close()
 
 
+@pytest.mark.parametrize("algo", SHIPPED)
+def test_shipped_zip_loads_in_plain_sb3_on_its_recorded_env(algo: str) -> None:
+    # The .json names the env (id, env_kwargs, wrappers); PPO.load(zip, env=...) checks the
+    # spaces, and SB3's own evaluate_policy keeps the pendulum up: 3 episodes of 3 s, each
+    # returning between 3 (upright, worst cost) and 6 (perfect), 40 per 20 s as documented.
+    meta = json.loads((MODELS_DIR / f"{algo}.json").read_text())
+    rec = meta["sb3_env"]
+    assert rec["env_id"] == "RotaryPendulumExtensibleRL-v0" and rec["env_kwargs"] == {} and rec["wrappers"] == []
+    env = gym.make(rec["env_id"], **rec["env_kwargs"], episode_seconds=3.0)
+    model = (PPO if algo == "ppo" else SAC).load(MODELS_DIR / f"{algo}.zip", env=env, device="cpu")
+    env.reset(seed=10_000)
+    rewards, lengths = evaluate_policy(model, env, n_eval_episodes=3, return_episode_rewards=True)
+    assert lengths == [300] * 3
+    assert all(5.8 <= r <= 6.0 for r in rewards), rewards
+    # The 'equivalent' record builds the same env from the plain id and one wrapper.
+    from rip_env.rl import ScaledObservation
+
+    eq = rec["equivalent"]
+    ((name, kwargs),) = eq["wrappers"][0].items()
+    assert name == "rip_env.rl.ScaledObservation"
+    plain = ScaledObservation(gym.make(eq["env_id"], **eq["env_kwargs"]), **kwargs)
+    assert plain.observation_space == env.observation_space and plain.action_space == env.action_space
+    # The plain default env (1 ms, unscaled) is not what the zip takes.
+    with pytest.raises(ValueError, match="Observation spaces do not match"):
+        (PPO if algo == "ppo" else SAC).load(MODELS_DIR / f"{algo}.zip", env=gym.make(eq["env_id"]), device="cpu")
+
+
 def test_make_sac_and_make_ppo_share_the_loader(tmp_path) -> None:
     if not SHIPPED:
         pytest.skip("no shipped model")
