@@ -18,7 +18,7 @@ function that takes ``source_stamp(those modules)`` and names it in the kernel's
 
 An edit of any listed module then changes the stamp, and numba compiles afresh.
 
-First use: when a kernel of ``rip_env`` or ``agents`` is compiled rather than loaded from
+First use: when a disk-cached kernel of ``rip_env`` or ``agents`` is compiled rather than loaded from
 numba's cache (a new install, an edited source, an empty ``NUMBA_CACHE_DIR``), the
 ``"rip_env"`` logger says so once per process, at WARNING level, so that the pause of tens of
 seconds that follows is explained (Python prints it to stderr unless logging is configured;
@@ -55,8 +55,13 @@ def source_stamp(*modules: ModuleType) -> str:
 
 
 def _is_ours(dispatcher: Any) -> bool:
+    """A disk-cached kernel of our packages (a kernel without ``cache=True`` compiles in every
+    process, a small one in well under a second: no notice for those)."""
+    from numba.core.caching import NullCache
+
     module = getattr(getattr(dispatcher, "py_func", None), "__module__", "") or ""
-    return module.split(".")[0] in _PACKAGES
+    cache = getattr(dispatcher, "_cache", None)
+    return module.split(".")[0] in _PACKAGES and cache is not None and not isinstance(cache, NullCache)
 
 
 def install_compile_notice() -> None:
