@@ -11,6 +11,7 @@ from __future__ import annotations
 from gymnasium.envs.registration import register, registry
 
 from rip_env.errors import InvalidActionError, InvalidOptionError, InvalidParameterError
+from rip_env.jitcache import install_compile_notice
 from rip_env.linear import linear_matrices, linearize
 from rip_env.params import TABLE1_SIGMA, PlantParams, SensorParams, params_from_sigma, sigma
 
@@ -40,6 +41,8 @@ def register_envs() -> None:
 
 
 register_envs()
+# Before any kernel of rip_env or agents compiles: the one-line first-use notice (rip_env.jitcache).
+install_compile_notice()
 
 __all__ = [
     "ENV_ID",

@@ -606,8 +606,9 @@ def test_bad_reset_options_raise_with_what_was_expected(options: Any, match: str
     [
         ({"task": "swing_up"}, r"task: expected one of"),
         ({"obs_mode": "pixels"}, r"obs_mode: expected one of"),
-        ({"sensors": "perfect"}, r"sensors: expected 'realistic', 'ideal' or a SensorParams"),
-        ({"params": {"base_mass": 1.0}}, r"params: expected a PlantParams"),
+        ({"sensors": "perfect"}, r"sensors: expected 'realistic', 'ideal', a SensorParams or a mapping of its fields"),
+        ({"params": 1.0}, r"params: expected a PlantParams or a mapping of its fields"),
+        ({"params": {"base_mas": 1.0}}, r"params: unknown PlantParams field\(s\) \['base_mas'\]"),
         ({"theta2_limit": 4.0}, r"theta2_limit: expected a number in \(0, π\]"),
         ({"theta2_limit": True}, r"theta2_limit: expected a number"),
         ({"reward_weights": (1.0, -1.0, 0.0)}, r"reward_weights: expected 3 finite non-negative"),
