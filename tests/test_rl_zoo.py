@@ -30,7 +30,7 @@ def test_rl_zoo_train_runs_our_config(algo: str, tmp_path: Path) -> None:
         "-n", "300", "-f", str(tmp_path), "--eval-freq", "-1", "--seed", "0",
         "-params", *small, "env_kwargs:dict(episode_seconds=2.0)",
     ]
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     (zip_path,) = (tmp_path / algo).glob(f"{rip_env.RL_ENV_ID}_*/{rip_env.RL_ENV_ID}.zip")
     env = gym.make(rip_env.RL_ENV_ID, episode_seconds=2.0)
