@@ -82,8 +82,8 @@ def make_agent(
     ``control_dt`` [s], ``task`` and nominal ``params`` (its constructor's plant, not an
     episode's randomized one); any of them also passed here must equal the env's, else
     ``AgentEnvMismatchError`` names both. Without ``env``: ``obs_mode="sensors"``,
-    ``control_dt=1e-3``, ``params=PlantParams()``, as before. ``task`` goes to factories that
-    take it; the others balance and refuse any other task.
+    ``control_dt=1e-3``, ``params=PlantParams()``, as before. ``task`` (the env's or the one
+    passed) goes to factories that declare a ``task`` parameter.
     """
     if name not in AGENTS:
         raise InvalidOptionError(f"agent: expected one of {sorted(AGENTS)}, found {name!r}")
@@ -107,9 +107,8 @@ def make_agent(
     module, attr = AGENTS[name].split(":")
     factory = getattr(importlib.import_module(module), attr)
     call = {k: settings[k] for k in ("obs_mode", "control_dt", "params")}
-    if "task" in inspect.signature(factory).parameters:
-        if settings["task"] is not None:
-            call["task"] = settings["task"]
-    elif settings["task"] not in (None, "balance"):
-        raise InvalidOptionError(f"task: agent {name!r} expected the 'balance' task, found {settings['task']!r}")
+    # Only a factory that declares ``task`` gets it (the others do not say which tasks they
+    # serve, so they are not refused one).
+    if settings["task"] is not None and "task" in inspect.signature(factory).parameters:
+        call["task"] = settings["task"]
     return factory(**call, **kwargs)

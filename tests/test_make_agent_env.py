@@ -58,5 +58,25 @@ def test_vector_env_and_observation_wrappers() -> None:
     with pytest.raises(InvalidOptionError, match="found a wrapper that changes it"):
         make_agent("fixed-lqr", env=rl)
     assert make_agent("fixed-lqr", env=rl.unwrapped).control_dt == pytest.approx(0.01)
-    with pytest.raises(InvalidOptionError, match="task: agent 'fixed-lqr' expected the 'balance' task, found 'hanging'"):
-        make_agent("fixed-lqr", env=gym.make(ENV_ID, task="hanging"))
+
+
+def test_the_env_task_goes_to_a_factory_that_declares_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+    import types
+
+    from agents import registry
+
+    seen: dict[str, object] = {}
+    mod = types.ModuleType("_task_agents")
+
+    def make(*, obs_mode: str, control_dt: float, params: PlantParams, task: str) -> object:
+        seen.update(obs_mode=obs_mode, control_dt=control_dt, task=task)
+        return object()
+
+    mod.make = make  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "_task_agents", mod)
+    monkeypatch.setitem(registry.AGENTS, "task-aware", "_task_agents:make")
+    make_agent("task-aware", env=gym.make(ENV_ID, task="hanging", control_dt=0.002))
+    assert seen == {"obs_mode": "state", "control_dt": 0.002, "task": "hanging"}
+    # a factory without a task parameter is not handed one (nor refused)
+    assert make_agent("fixed-lqr", env=gym.make(ENV_ID, task="hanging")).obs_mode == "state"
