@@ -17,10 +17,12 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from agents import filters, state_estimator
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
 from agents.lqr import lqr, sampled_lqr
 from agents.state_estimator import StateEstimator, estimator_step
 from rip_env.errors import InvalidOptionError
+from rip_env.jitcache import source_stamp
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams
 from rip_env.params import sigma as sigma_at
@@ -50,16 +52,25 @@ def design_gain(
     return np.ascontiguousarray(f.reshape(-1))
 
 
-@numba.njit(cache=True, nogil=True)
-def feedback_step(
-    fb: NDArray[np.float64], es: NDArray[np.float64], io: NDArray[np.float64],
-    xhat: NDArray[np.float64], gain: NDArray[np.float64], th1: float, th2: float,
-    ref2: float, i_max: float,
-) -> float:
-    """Estimator update and u = sat(−F x̂) [A] in one compiled call."""
-    estimator_step(fb, es, io, th1, th2, ref2, xhat)
-    u = -(gain[0] * xhat[0] + gain[1] * xhat[1] + gain[2] * xhat[2] + gain[3] * xhat[3])
-    return min(max(u, -i_max), i_max)
+def _entry_points(stamp: str) -> Any:
+    """``feedback_step``, keyed by ``stamp`` (the sources it compiles in: ``rip_env.jitcache``)."""
+
+    @numba.njit(cache=True, nogil=True)
+    def feedback_step(
+        fb: NDArray[np.float64], es: NDArray[np.float64], io: NDArray[np.float64],
+        xhat: NDArray[np.float64], gain: NDArray[np.float64], th1: float, th2: float,
+        ref2: float, i_max: float,
+    ) -> float:
+        """Estimator update and u = sat(−F x̂) [A] in one compiled call."""
+        stamp  # part of numba's cache key: see rip_env.jitcache
+        estimator_step(fb, es, io, th1, th2, ref2, xhat)
+        u = -(gain[0] * xhat[0] + gain[1] * xhat[1] + gain[2] * xhat[2] + gain[3] * xhat[3])
+        return min(max(u, -i_max), i_max)
+
+    return feedback_step
+
+
+feedback_step = _entry_points(source_stamp(filters, state_estimator))
 
 
 class FixedLQR(PerEnvAgent):

@@ -68,6 +68,11 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from agents import excitation as _excitation
+from agents import filters as _filters
+from agents import gate as _gate
+from agents import rls as _rls
+from agents import state_estimator as _state_estimator
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
 from agents.excitation import ExcitationConfig, multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
@@ -77,6 +82,7 @@ from agents.lqr import _lqr_kernel
 from agents.rls import RLS, rls_update
 from agents.state_estimator import StateEstimator, estimator_step, wrap
 from rip_env.errors import InvalidOptionError
+from rip_env.jitcache import source_stamp
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams, sigma
 
@@ -162,132 +168,142 @@ def _product_inputs(x: NDArray[np.float64], y: NDArray[np.float64], dev2: float)
         x[C_PSGN] = -1.0
 
 
-@numba.njit(cache=True, nogil=True)
-def st_step(
-    sc: NDArray[np.float64], fb: NDArray[np.float64], io: NDArray[np.float64],
-    efb: NDArray[np.float64], es: NDArray[np.float64], eio: NDArray[np.float64],
-    xhat: NDArray[np.float64], gain: NDArray[np.float64],
-    theta: NDArray[np.float64], p: NDArray[np.float64], free: NDArray[np.int64],
-    phi: NDArray[np.float64], yv: NDArray[np.float64], rsc: NDArray[np.float64],
-    work: NDArray[np.float64], err: NDArray[np.float64],
-    gbuf: NDArray[np.float64], gst: NDArray[np.float64], gnow: NDArray[np.float64],
-    dline: NDArray[np.float64], th1: float, th2: float,
-) -> float:
-    """One control sample of the self-tuning agent (module docstring); returns u [A].
+def _entry_points(stamp: str) -> Any:
+    """``st_step``, keyed by ``stamp``: the sources of every module it compiles in
+    (``rip_env.jitcache``; numba's cache would otherwise miss an edit of, e.g., ``agents/rls.py``)."""
 
-    ``io`` (2, N_CH): filter inputs and outputs; ``dline`` (D + 1, 9): delay line of the
-    linear channels and θ2 for the "products" regressor. Arrays are those of ``SelfTuningLQR``.
-    """
-    dt = sc[S_DT]
-    hanging = sc[S_HANGING] > 0.0
-    estimator_step(efb, es, eio, th1, th2, sc[S_REF2], xhat)
-    dev2 = es[2]  # unwrapped deviation of θ2 from its reference
-    # sign of θ̇1 from the backward difference, last non-zero value held
-    if sc[S_INIT] == 0.0:
+    @numba.njit(cache=True, nogil=True)
+    def st_step(
+        sc: NDArray[np.float64], fb: NDArray[np.float64], io: NDArray[np.float64],
+        efb: NDArray[np.float64], es: NDArray[np.float64], eio: NDArray[np.float64],
+        xhat: NDArray[np.float64], gain: NDArray[np.float64],
+        theta: NDArray[np.float64], p: NDArray[np.float64], free: NDArray[np.int64],
+        phi: NDArray[np.float64], yv: NDArray[np.float64], rsc: NDArray[np.float64],
+        work: NDArray[np.float64], err: NDArray[np.float64],
+        gbuf: NDArray[np.float64], gst: NDArray[np.float64], gnow: NDArray[np.float64],
+        dline: NDArray[np.float64], th1: float, th2: float,
+    ) -> float:
+        """One control sample of the self-tuning agent (module docstring); returns u [A].
+
+        ``io`` (2, N_CH): filter inputs and outputs; ``dline`` (D + 1, 9): delay line of the
+        linear channels and θ2 for the "products" regressor. Arrays are those of ``SelfTuningLQR``.
+        """
+        stamp  # part of numba's cache key: see rip_env.jitcache
+        dt = sc[S_DT]
+        hanging = sc[S_HANGING] > 0.0
+        estimator_step(efb, es, eio, th1, th2, sc[S_REF2], xhat)
+        dev2 = es[2]  # unwrapped deviation of θ2 from its reference
+        # sign of θ̇1 from the backward difference, last non-zero value held
+        if sc[S_INIT] == 0.0:
+            sc[S_TH1_PREV] = th1
+            sc[S_SGN] = 0.0
+        d1 = th1 - sc[S_TH1_PREV]
+        if d1 > 0.0:
+            sc[S_SGN] = 1.0
+        elif d1 < 0.0:
+            sc[S_SGN] = -1.0
         sc[S_TH1_PREV] = th1
-        sc[S_SGN] = 0.0
-    d1 = th1 - sc[S_TH1_PREV]
-    if d1 > 0.0:
-        sc[S_SGN] = 1.0
-    elif d1 < 0.0:
-        sc[S_SGN] = -1.0
-    sc[S_TH1_PREV] = th1
-    # feedback
-    if sc[S_ESTIMATE] > 0.0 and hanging:
-        ufb = -(sc[S_KP] * xhat[0] + sc[S_KD] * xhat[1])
-    elif hanging:
-        ufb = -(sc[S_KP] * xhat[0] + sc[S_KD] * xhat[1])
-    else:
-        ufb = -(gain[0] * xhat[0] + gain[1] * xhat[1] + gain[2] * xhat[2] + gain[3] * xhat[3])
-    sc[S_UFB] = ufb
-    # supervised excitation
-    amp = supervised_amplitude(
-        sc[S_EXC_CUR], sc[S_EXC_TARGET], sc[S_EXC_AMP], xhat[0], wrap(dev2), dt, sc[S_RAMP],
-        sc[S_TH1S], sc[S_TH1H], sc[S_TH2S], sc[S_TH2H],
-    )
-    sc[S_EXC_CUR] = amp
-    exc = 0.0
-    if amp > 0.0 or sc[S_EXC_TARGET] > 0.0:
-        exc = amp * multisine(sc[S_EXC_T])
-        sc[S_EXC_T] += dt
-    sc[S_EXC] = exc
-    i_max = sc[S_IMAX]
-    u = min(max(ufb + exc, -i_max), i_max)
-    # regressor filters
-    x = io[0]
-    yf = io[1]
-    if sc[S_INIT] == 0.0:
-        sc[S_INIT] = 1.0
+        # feedback
+        if sc[S_ESTIMATE] > 0.0 and hanging:
+            ufb = -(sc[S_KP] * xhat[0] + sc[S_KD] * xhat[1])
+        elif hanging:
+            ufb = -(sc[S_KP] * xhat[0] + sc[S_KD] * xhat[1])
+        else:
+            ufb = -(gain[0] * xhat[0] + gain[1] * xhat[1] + gain[2] * xhat[2] + gain[3] * xhat[3])
+        sc[S_UFB] = ufb
+        # supervised excitation
+        amp = supervised_amplitude(
+            sc[S_EXC_CUR], sc[S_EXC_TARGET], sc[S_EXC_AMP], xhat[0], wrap(dev2), dt, sc[S_RAMP],
+            sc[S_TH1S], sc[S_TH1H], sc[S_TH2S], sc[S_TH2H],
+        )
+        sc[S_EXC_CUR] = amp
+        exc = 0.0
+        if amp > 0.0 or sc[S_EXC_TARGET] > 0.0:
+            exc = amp * multisine(sc[S_EXC_T])
+            sc[S_EXC_T] += dt
+        sc[S_EXC] = exc
+        i_max = sc[S_IMAX]
+        u = min(max(ufb + exc, -i_max), i_max)
+        # regressor filters
+        x = io[0]
+        yf = io[1]
+        if sc[S_INIT] == 0.0:
+            sc[S_INIT] = 1.0
+            sc[S_U_PREV] = u
+            for k in range(3):
+                x[k] = th1
+                x[3 + k] = dev2
+            x[C_I] = u
+            x[C_SGN] = 0.0
+            x[C_F_DTH1] = th1
+            x[C_F_DDTH1] = th1
+            x[C_F_DTH2] = dev2
+            x[C_F_DDTH2] = dev2
+            for k in range(C_P12, N_CH):
+                x[k] = 0.0
+            x[C_PS] = math.sin(dev2)
+            df2t_steady(fb, x, 0, N_CH)
+        x[C_TH1] = th1
+        x[C_DTH1] = th1
+        x[C_DDTH1] = th1
+        x[C_TH2] = dev2
+        x[C_DTH2] = dev2
+        x[C_DDTH2] = dev2
+        x[C_I] = 0.5 * (sc[S_U_PREV] + u)
+        x[C_SGN] = sc[S_SGN]
         sc[S_U_PREV] = u
-        for k in range(3):
-            x[k] = th1
-            x[3 + k] = dev2
-        x[C_I] = u
-        x[C_SGN] = 0.0
-        x[C_F_DTH1] = th1
-        x[C_F_DDTH1] = th1
-        x[C_F_DTH2] = dev2
-        x[C_F_DDTH2] = dev2
-        for k in range(C_P12, N_CH):
-            x[k] = 0.0
-        x[C_PS] = math.sin(dev2)
-        df2t_steady(fb, x, 0, N_CH)
-    x[C_TH1] = th1
-    x[C_DTH1] = th1
-    x[C_DDTH1] = th1
-    x[C_TH2] = dev2
-    x[C_DTH2] = dev2
-    x[C_DDTH2] = dev2
-    x[C_I] = 0.5 * (sc[S_U_PREV] + u)
-    x[C_SGN] = sc[S_SGN]
-    sc[S_U_PREV] = u
-    products = sc[S_PRODUCTS] > 0.0
-    if products:
-        x[C_F_DTH1] = th1
-        x[C_F_DDTH1] = th1
-        x[C_F_DTH2] = dev2
-        x[C_F_DDTH2] = dev2
-        df2t_step(fb, x, yf, 0, N_LINEAR)
-        # the fast derivatives lag by D = 3τs/T samples: delay everything else by D so that
-        # the products and the linear parts describe the same instant
-        nd = dline.shape[0]
-        step = int(sc[S_STEP])
-        if step == 0:
-            for r in range(nd):
-                for k in range(C_F_DTH1):
-                    dline[r, k] = yf[k]
-                dline[r, C_F_DTH1] = dev2
-        row = step % nd
-        for k in range(C_F_DTH1):
-            dline[row, k] = yf[k]
-        dline[row, C_F_DTH1] = dev2
-        old = (step + 1) % nd
-        _product_inputs(x, yf, dline[old, C_F_DTH1])
-        df2t_step(fb, x, yf, N_LINEAR, N_CH)
-        for k in range(C_F_DTH1):
-            yf[k] = dline[old, k]
-        sc[S_STEP] = step + 1
-    else:
-        df2t_step(fb, x, yf, 0, C_F_DTH1)
-    build_regressor(yf, sc[S_L1], sc[S_G], hanging, products, phi)
-    yv[0] = yf[C_I]
-    yv[1] = 0.0
-    if sc[S_ESTIMATE] > 0.0 and sc[S_HOLD] == 0.0:
-        status = rls_update(theta, p, free, phi, yv, rsc, sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX], work, err)
-        sc[S_RLS_OK] = 1.0 if status == 0 else 0.0
-        gate_update(theta, sc[S_L1], sc[S_G], int(sc[S_GATE_EVERY]), sc[S_GATE_TOL], gbuf, gst, gnow)
-    else:
-        # prediction error of the current model, for the re-tuning trigger
-        for j in range(2):
-            s = yv[j]
-            for i in range(6):
-                s -= phi[i, j] * theta[i]
-            err[j] = s
-    alpha = sc[S_EWMA]
-    sc[S_ERR2] += alpha * (err[0] * err[0] + err[1] * err[1] - sc[S_ERR2])
-    sc[S_Y2] += alpha * (yv[0] * yv[0] - sc[S_Y2])
-    return u
+        products = sc[S_PRODUCTS] > 0.0
+        if products:
+            x[C_F_DTH1] = th1
+            x[C_F_DDTH1] = th1
+            x[C_F_DTH2] = dev2
+            x[C_F_DDTH2] = dev2
+            df2t_step(fb, x, yf, 0, N_LINEAR)
+            # the fast derivatives lag by D = 3τs/T samples: delay everything else by D so that
+            # the products and the linear parts describe the same instant
+            nd = dline.shape[0]
+            step = int(sc[S_STEP])
+            if step == 0:
+                for r in range(nd):
+                    for k in range(C_F_DTH1):
+                        dline[r, k] = yf[k]
+                    dline[r, C_F_DTH1] = dev2
+            row = step % nd
+            for k in range(C_F_DTH1):
+                dline[row, k] = yf[k]
+            dline[row, C_F_DTH1] = dev2
+            old = (step + 1) % nd
+            _product_inputs(x, yf, dline[old, C_F_DTH1])
+            df2t_step(fb, x, yf, N_LINEAR, N_CH)
+            for k in range(C_F_DTH1):
+                yf[k] = dline[old, k]
+            sc[S_STEP] = step + 1
+        else:
+            df2t_step(fb, x, yf, 0, C_F_DTH1)
+        build_regressor(yf, sc[S_L1], sc[S_G], hanging, products, phi)
+        yv[0] = yf[C_I]
+        yv[1] = 0.0
+        if sc[S_ESTIMATE] > 0.0 and sc[S_HOLD] == 0.0:
+            status = rls_update(theta, p, free, phi, yv, rsc, sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX], work, err)
+            sc[S_RLS_OK] = 1.0 if status == 0 else 0.0
+            gate_update(theta, sc[S_L1], sc[S_G], int(sc[S_GATE_EVERY]), sc[S_GATE_TOL], gbuf, gst, gnow)
+        else:
+            # prediction error of the current model, for the re-tuning trigger
+            for j in range(2):
+                s = yv[j]
+                for i in range(6):
+                    s -= phi[i, j] * theta[i]
+                err[j] = s
+        alpha = sc[S_EWMA]
+        sc[S_ERR2] += alpha * (err[0] * err[0] + err[1] * err[1] - sc[S_ERR2])
+        sc[S_Y2] += alpha * (yv[0] * yv[0] - sc[S_Y2])
+        return u
 
+
+    return st_step
+
+
+st_step = _entry_points(source_stamp(_excitation, _filters, _gate, _rls, _state_estimator))
 
 class SelfTuningLQR(PerEnvAgent):
     """Self-tuning LQR with RLS identification and an eigenvalue gate (module docstring).

@@ -17,13 +17,16 @@ State layout ``es`` (4,): [initialized flag, last raw θ2, unwrapped θ2 deviati
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from agents import filters
 from agents.filters import df2t_step, df2t_steady, packed_bank
 from rip_env.errors import InvalidOptionError
+from rip_env.jitcache import source_stamp
 
 E_INIT, E_RAW2, E_DEV2 = range(3)
 N_EST_STATE = 4
@@ -35,29 +38,39 @@ def wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@numba.njit(cache=True, nogil=True)
-def estimator_step(
-    fb: NDArray[np.float64], es: NDArray[np.float64], io: NDArray[np.float64],
-    th1: float, th2: float, ref2: float, xhat: NDArray[np.float64],
-) -> None:
-    """One sample: raw θ1, θ2 [rad] in, x̂ (4,) out. ``fb`` (2, 11) G1 filters; ``io`` (4,) scratch."""
-    if es[E_INIT] == 0.0:
-        es[E_INIT] = 1.0
-        es[E_RAW2] = th2
-        es[E_DEV2] = wrap(th2 - ref2)
+def _entry_points(stamp: str) -> Any:
+    """``estimator_step``, keyed by ``stamp`` (the source of ``agents.filters``, which it
+    compiles in; ``rip_env.jitcache``)."""
+
+    @numba.njit(cache=True, nogil=True)
+    def estimator_step(
+        fb: NDArray[np.float64], es: NDArray[np.float64], io: NDArray[np.float64],
+        th1: float, th2: float, ref2: float, xhat: NDArray[np.float64],
+    ) -> None:
+        """One sample: raw θ1, θ2 [rad] in, x̂ (4,) out. ``fb`` (2, 11) G1 filters; ``io`` (4,) scratch."""
+        stamp  # part of numba's cache key: see rip_env.jitcache
+        if es[E_INIT] == 0.0:
+            es[E_INIT] = 1.0
+            es[E_RAW2] = th2
+            es[E_DEV2] = wrap(th2 - ref2)
+            io[0] = th1
+            io[1] = es[E_DEV2]
+            df2t_steady(fb, io, 0, 2)
+        else:
+            es[E_DEV2] += wrap(th2 - es[E_RAW2])
+            es[E_RAW2] = th2
         io[0] = th1
         io[1] = es[E_DEV2]
-        df2t_steady(fb, io, 0, 2)
-    else:
-        es[E_DEV2] += wrap(th2 - es[E_RAW2])
-        es[E_RAW2] = th2
-    io[0] = th1
-    io[1] = es[E_DEV2]
-    df2t_step(fb, io, io[2:], 0, 2)
-    xhat[0] = th1
-    xhat[1] = io[2]
-    xhat[2] = wrap(es[E_DEV2])
-    xhat[3] = io[3]
+        df2t_step(fb, io, io[2:], 0, 2)
+        xhat[0] = th1
+        xhat[1] = io[2]
+        xhat[2] = wrap(es[E_DEV2])
+        xhat[3] = io[3]
+
+    return estimator_step
+
+
+estimator_step = _entry_points(source_stamp(filters))
 
 
 class StateEstimator:
