@@ -68,19 +68,23 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from agents import credibility as _credibility
 from agents import excitation as _excitation
 from agents import filters as _filters
 from agents import gate as _gate
 from agents import rls as _rls
 from agents import state_estimator as _state_estimator
+from agents import validate
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
+from agents.credibility import N_STAT, Verdict, accumulate, assess, plausible
 from agents.excitation import ExcitationConfig, multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
 from agents.fixed_lqr import Q_PAPER, R_PAPER, design_gain
 from agents.gate import EigenvalueGate, gate_update
 from agents.lqr import _lqr_kernel
 from agents.rls import RLS, rls_update
-from agents.state_estimator import StateEstimator, estimator_step, wrap
+from agents.self_tuning_config import REGRESSORS, SelfTuningConfig
+from agents.state_estimator import E_DEV2, E_INIT, StateEstimator, estimator_step, wrap
 from rip_env.errors import InvalidOptionError
 from rip_env.jitcache import source_stamp
 from rip_env.linear import linear_matrices
@@ -94,9 +98,9 @@ PHASES = ("balance", "settle", "estimate", "identify", "hanging")
     S_TH1S, S_TH1H, S_TH2S, S_TH2H, S_ESTIMATE, S_HANGING, S_REF2, S_KP, S_KD, S_MU,
     S_LAMINF, S_TRACEMAX, S_GATE_EVERY, S_GATE_TOL, S_EWMA,
     S_INIT, S_TH1_PREV, S_SGN, S_U_PREV, S_ERR2, S_Y2, S_EXC, S_UFB, S_RLS_OK, S_HOLD,
-    S_PRODUCTS, S_STEP, S_DELAY,
-) = range(37)
-N_SC = 37
+    S_PRODUCTS, S_STEP, S_DELAY, S_SEG, S_STOPPED,
+) = range(39)
+N_SC = 39
 
 # ---- channels of the regressor filter bank
 C_TH1, C_DTH1, C_DDTH1, C_TH2, C_DTH2, C_DDTH2, C_I, C_SGN = range(8)
@@ -107,7 +111,6 @@ C_P12, C_P13, C_P22, C_P23, C_PS, C_PSGN = range(12, 18)
 N_LINEAR = 12
 N_CH = 18
 REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0, 1, 2, 1, 2, 0, 0, 0, 0, 0, 0)
-REGRESSORS = ("paper", "products")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -181,7 +184,7 @@ def _entry_points(stamp: str) -> Any:
         phi: NDArray[np.float64], yv: NDArray[np.float64], rsc: NDArray[np.float64],
         work: NDArray[np.float64], err: NDArray[np.float64],
         gbuf: NDArray[np.float64], gst: NDArray[np.float64], gnow: NDArray[np.float64],
-        dline: NDArray[np.float64], th1: float, th2: float,
+        dline: NDArray[np.float64], stats: NDArray[np.float64], th1: float, th2: float,
     ) -> float:
         """One control sample of the self-tuning agent (module docstring); returns u [A].
 
@@ -216,6 +219,13 @@ def _entry_points(stamp: str) -> Any:
             sc[S_EXC_CUR], sc[S_EXC_TARGET], sc[S_EXC_AMP], xhat[0], wrap(dev2), dt, sc[S_RAMP],
             sc[S_TH1S], sc[S_TH1H], sc[S_TH2S], sc[S_TH2H],
         )
+        if sc[S_EXC_TARGET] > 0.0 and (abs(xhat[0]) >= sc[S_TH1H] or abs(wrap(dev2)) >= sc[S_TH2H]):
+            # an angle reached its hard bound: the excitation stops for the rest of the window
+            # (latched; the supervisor closes the window at its next tick)
+            sc[S_EXC_TARGET] = 0.0
+            sc[S_STOPPED] = 1.0
+        if sc[S_STOPPED] > 0.0:
+            amp = 0.0
         sc[S_EXC_CUR] = amp
         exc = 0.0
         if amp > 0.0 or sc[S_EXC_TARGET] > 0.0:
@@ -287,6 +297,8 @@ def _entry_points(stamp: str) -> Any:
             status = rls_update(theta, p, free, phi, yv, rsc, sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX], work, err)
             sc[S_RLS_OK] = 1.0 if status == 0 else 0.0
             gate_update(theta, sc[S_L1], sc[S_G], int(sc[S_GATE_EVERY]), sc[S_GATE_TOL], gbuf, gst, gnow)
+            if status == 0:
+                accumulate(stats, int(sc[S_SEG]), phi, yv)
         else:
             # prediction error of the current model, for the re-tuning trigger
             for j in range(2):
@@ -303,7 +315,7 @@ def _entry_points(stamp: str) -> Any:
     return st_step
 
 
-st_step = _entry_points(source_stamp(_excitation, _filters, _gate, _rls, _state_estimator))
+st_step = _entry_points(source_stamp(_credibility, _excitation, _filters, _gate, _rls, _state_estimator))
 
 class SelfTuningLQR(PerEnvAgent):
     """Self-tuning LQR with RLS identification and an eigenvalue gate (module docstring).
@@ -313,67 +325,21 @@ class SelfTuningLQR(PerEnvAgent):
     obs_mode, control_dt, params
         As every agent (``agents.registry``); ``params`` gives the nominal model (l1, g, i_max,
         σ at d = 0), never the true plant of an episode.
-    task
-        ``"balance"`` (start upright with the nominal gain) or ``"hanging"`` (start with the
-        downward identification).
     sigma0
-        Initial estimate and nominal model (6,); default ``sigma(params, 0)``. Fixed parameters
-        stay at these values.
-    fixed
-        Indices of σ held fixed; default (0, 5): σ1 and σ6, as in section 7 (neither changes
-        with the extension). () estimates all six.
+        The model the agent starts from (6,), valid at the extension ``nominal_extension``:
+        default ``sigma(params, 0)`` (the nominal model). A pipeline passes the hanging
+        estimate of *this* plant here (with ``hold="model"`` to hold its σ1, σ6).
     prior
-        Initial RLS estimate of the free parameters (6,); default ``sigma0``. The fixed
-        entries always hold ``sigma0``'s values.
-    tau_f
-        Regressor filter time constant τf [s] (Table 3: 0.01-0.03).
-    tau_v
-        Velocity filter time constant of the feedback state [s].
-    regressor
-        ``"products"`` (default): nonlinear regressor terms filtered as products (see
-        ``build_regressor``); ``"paper"``: products of filtered signals, as (11) reads.
-    tau_s
-        Time constant [s] of the fast derivative filters inside the product terms; their lag
-        3τs is compensated by delaying the rest of the regressor by round(3τs/T) samples.
-    excitation, hanging_excitation
-        ``ExcitationConfig`` for the upright estimation and the hanging identification.
-    p0, lambda0, mu, trace_max
-        RLS settings (``agents.rls.RLS``).
-    gate_window, gate_every, gate_tol
-        Eigenvalue gate settings [samples, samples, relative].
-    min_estimate_time, max_estimate_time
-        Bounds of an estimation window [s].
-    extension_threshold, settle_band, settle_time, settle_max
-        Extension trigger [m] and settling rule [m, s, s].
-    nominal_extension
-        Extension [m] at which ``sigma0`` (the nominal model) holds, default 0. An episode
-        that starts elsewhere triggers a re-tuning at once.
-    excite_speed_max
-        No estimation window opens (after ``settle_max``) or stays open while the measured
-        extension moves faster than this [m/s]; the window then pauses back to ``"settle"``.
-    emergency_theta2, emergency_min_time
-        Once per window, if |θ2| exceeds ``emergency_theta2`` [rad] at least
-        ``emergency_min_time`` [s] after the window opened, the gain of the current σ̂ is
-        installed at once (same checks as a redesign), the window closes and a confirmation
-        window under the new gain opens ``settle_time`` later.
-    error_threshold, error_min_power
-        Prediction-error trigger (relative, A²); ``error_threshold=None`` disables it.
-    retune_period
-        Periodic re-tuning [s] or None.
-    start_estimation
-        Open an estimation window at the first sample (the paper's section 5 experiment).
-    auto_redesign
-        Redesign on gate convergence; False keeps estimating (for Table 3's fixed-length run).
-    design
-        ``"continuous"`` (default, the compiled Hamiltonian redesign) or ``"sampled"``.
-    arm_pd
-        (kp A/rad, kd A s/rad) of the arm loop in the hanging identification.
-    plausible_ratio
-        Accepted factor between σ̂1..3 and the nominal.
-    nan_policy
-        ``"raise"`` or ``"hold"`` (module docstring).
-    history_every
-        Record the history every this many samples.
+        Initial RLS estimate of the free parameters (6,); default ``sigma0``. With
+        ``hold="model"`` the fixed entries always hold ``sigma0``'s values.
+    config
+        A ``SelfTuningConfig`` (``agents.self_tuning_config``: every setting, with its units
+        and the checks made when the agent is built).
+    **options
+        ``SelfTuningConfig`` fields by name, replacing those of ``config`` (the keyword
+        constructor: ``SelfTuningLQR(tau_f=0.02, fixed=())``); ``plausible_ratio`` and the
+        other ``CredibilityConfig`` fields are accepted by name too. Unknown names and bad
+        values raise ``InvalidOptionError`` here, not at the first sample.
     """
 
     def __init__(
@@ -382,130 +348,47 @@ class SelfTuningLQR(PerEnvAgent):
         obs_mode: str = "sensors",
         control_dt: float = 1e-3,
         params: PlantParams | None = None,
-        task: str = "balance",
         sigma0: ArrayLike | None = None,
-        fixed: tuple[int, ...] = (0, 5),
         prior: ArrayLike | None = None,
-        tau_f: float = 0.03,
-        tau_v: float = 3e-3,
-        regressor: str = "products",
-        tau_s: float = 1e-3,
-        excitation: ExcitationConfig | None = None,
-        hanging_excitation: ExcitationConfig | None = None,
-        p0: float = 1e2,
-        lambda0: float = 0.98,
-        mu: float = 2e-3,
-        trace_max: float | None = None,
-        gate_window: int = 1000,
-        gate_every: int = 10,
-        gate_tol: float = 0.02,
-        min_estimate_time: float = 2.0,
-        max_estimate_time: float = 20.0,
-        extension_threshold: float = 0.03,
-        nominal_extension: float = 0.0,
-        excite_speed_max: float = 0.1,
-        emergency_theta2: float = 0.15,
-        emergency_min_time: float = 0.5,
-        settle_band: float = 2e-3,
-        settle_time: float = 0.3,
-        settle_max: float = 1.0,
-        error_threshold: float | None = None,
-        error_min_power: float = 0.05,
-        retune_period: float | None = None,
-        start_estimation: bool = False,
-        auto_redesign: bool = True,
-        design: str = "continuous",
-        arm_pd: tuple[float, float] = (10.0, 1.5),
-        plausible_ratio: float = 10.0,
-        nan_policy: str = "raise",
-        history_every: int = 10,
+        config: SelfTuningConfig | None = None,
+        **options: Any,
     ) -> None:
         self.obs_dim = check_obs_mode(obs_mode)
         self.obs_mode = obs_mode
+        if config is not None and not isinstance(config, SelfTuningConfig):
+            raise InvalidOptionError(f"config: expected a SelfTuningConfig, found {config!r}")
+        cfg = SelfTuningConfig.from_kwargs(config, **options)
+        self.config = cfg
+        if params is not None and not isinstance(params, PlantParams):
+            raise InvalidOptionError(f"params: expected a PlantParams, found {params!r}")
         self.params = params if params is not None else PlantParams()
-        if task not in ("balance", "hanging"):
-            raise InvalidOptionError(f"task: expected 'balance' or 'hanging', found {task!r}")
-        if nan_policy not in ("raise", "hold"):
-            raise InvalidOptionError(f"nan_policy: expected 'raise' or 'hold', found {nan_policy!r}")
-        if design not in ("continuous", "sampled"):
-            raise InvalidOptionError(f"design: expected 'continuous' or 'sampled', found {design!r}")
-        if not (isinstance(history_every, int) and history_every >= 1):
-            raise InvalidOptionError(f"history_every: expected an integer >= 1, found {history_every!r}")
-        for name, v in (
-            ("min_estimate_time", min_estimate_time), ("max_estimate_time", max_estimate_time),
-            ("extension_threshold", extension_threshold), ("settle_time", settle_time),
-            ("settle_max", settle_max), ("settle_band", settle_band), ("plausible_ratio", plausible_ratio),
-        ):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-                raise InvalidOptionError(f"{name}: expected a positive number, found {v!r}")
-        self.task = task
+        validate.positive("control_dt", control_dt, "s")
+        if cfg.nominal_extension > self.params.stroke:
+            raise InvalidOptionError(
+                f"nominal_extension: expected a value in [0, {self.params.stroke}] m, found {cfg.nominal_extension!r}"
+            )
         self.control_dt = float(control_dt)
         self.dt = self.control_dt
         self.l1, self.g, self.i_max = self.params.arm_length, self.params.gravity, self.params.current_max
-        self.sigma_nominal = (
-            sigma(self.params, 0.0) if sigma0 is None else np.asarray(sigma0, dtype=np.float64).copy()
-        )
-        if self.sigma_nominal.shape != (6,) or not np.all(np.isfinite(self.sigma_nominal)):
-            raise InvalidOptionError(f"sigma0: expected 6 finite numbers, found {sigma0!r}")
-        fixed_set = sorted(set(int(i) for i in fixed))
-        if any(i < 0 or i > 5 for i in fixed_set) or len(fixed_set) >= 6:
-            raise InvalidOptionError(f"fixed: expected indices in [0, 5], not all of them, found {fixed!r}")
-        self.fixed = tuple(fixed_set)
-        free = [i for i in range(6) if i not in fixed_set]
-        self.design = design
-        self.tau_f = float(tau_f)
-        if regressor not in REGRESSORS:
-            raise InvalidOptionError(f"regressor: expected one of {REGRESSORS}, found {regressor!r}")
-        if not (isinstance(tau_s, (int, float)) and math.isfinite(tau_s) and 0 < tau_s):
-            raise InvalidOptionError(f"tau_s: expected a positive number of seconds, found {tau_s!r}")
-        self.regressor = regressor
-        self.tau_s = float(tau_s)
-        self.excitation = excitation or ExcitationConfig()
-        self.hanging_excitation = hanging_excitation or ExcitationConfig(
-            amplitude=2.0, theta2_soft=0.8, theta2_hard=1.4, theta1_soft=1.0, theta1_hard=2.0
-        )
-        pr = self.sigma_nominal.copy() if prior is None else np.asarray(prior, dtype=np.float64).copy()
-        if pr.shape != (6,) or not np.all(np.isfinite(pr)):
-            raise InvalidOptionError(f"prior: expected 6 finite numbers, found {prior!r}")
-        pr[list(fixed_set)] = self.sigma_nominal[list(fixed_set)]
-        self.prior = pr
-        self.rls = RLS(self.prior, free=free, p0=p0, lambda0=lambda0, mu=mu, trace_max=trace_max)
-        self.gate = EigenvalueGate(self.l1, self.g, window=gate_window, every=gate_every, tol=gate_tol)
-        self.estimator = StateEstimator(tau_v, self.control_dt, math.pi if task == "hanging" else 0.0)
-        taus = tuple(self.tau_s if C_F_DTH1 <= k < N_LINEAR else self.tau_f for k in range(N_CH))
+        self.sigma_nominal = _six("sigma0", sigma0, sigma(self.params, 0.0))
+        self.prior = _six("prior", prior, self.sigma_nominal)
+        self.fixed = cfg.fixed
+        self._free_held = np.array([i for i in range(6) if i not in cfg.fixed], dtype=np.int64)
+        if cfg.hold == "model":
+            self.prior[list(cfg.fixed)] = self.sigma_nominal[list(cfg.fixed)]
+        self.rls = self._new_rls(self.prior, self._initial_free())
+        self.gate = EigenvalueGate(self.l1, self.g, window=cfg.gate_window, every=cfg.gate_every, tol=cfg.gate_tol)
+        self.estimator = StateEstimator(cfg.tau_v, self.control_dt, math.pi if cfg.task == "hanging" else 0.0)
+        taus = tuple(cfg.tau_s if C_F_DTH1 <= k < N_LINEAR else cfg.tau_f for k in range(N_CH))
         self.fb = packed_bank(REG_KINDS, taus, self.control_dt)
         self.io = np.zeros((2, N_CH))
-        self.delay = max(1, int(round(3.0 * self.tau_s / self.control_dt)))
+        self.delay = max(1, int(round(3.0 * cfg.tau_s / self.control_dt)))
         self.dline = np.zeros((self.delay + 1, C_F_DTH1 + 1))
         self.phi = np.zeros((6, 2))
         self.yv = np.zeros(2)
         self.sc = np.zeros(N_SC)
-        self.min_estimate_time = float(min_estimate_time)
-        self.max_estimate_time = float(max_estimate_time)
-        self.extension_threshold = float(extension_threshold)
-        if not (isinstance(nominal_extension, (int, float)) and 0.0 <= nominal_extension <= self.params.stroke):
-            raise InvalidOptionError(
-                f"nominal_extension: expected a value in [0, {self.params.stroke}] m, found {nominal_extension!r}"
-            )
-        self.nominal_extension = float(nominal_extension)
-        if not (isinstance(excite_speed_max, (int, float)) and excite_speed_max > 0):
-            raise InvalidOptionError(f"excite_speed_max: expected a positive speed [m/s], found {excite_speed_max!r}")
-        self.excite_speed_max = float(excite_speed_max)
-        self.emergency_theta2 = float(emergency_theta2)
-        self.emergency_min_time = float(emergency_min_time)
-        self.settle_band = float(settle_band)
-        self.settle_time = float(settle_time)
-        self.settle_max = float(settle_max)
-        self.error_threshold = error_threshold
-        self.error_min_power = float(error_min_power)
-        self.retune_period = retune_period
-        self.start_estimation = bool(start_estimation)
-        self.auto_redesign = bool(auto_redesign)
-        self.arm_pd = (float(arm_pd[0]), float(arm_pd[1]))
-        self.plausible_ratio = float(plausible_ratio)
-        self.nan_policy = nan_policy
-        self.history_every = history_every
-        self.nominal_gain = design_gain(self.sigma_nominal, self.l1, self.g, design=design, dt=self.control_dt)
+        self.stats = np.zeros((cfg.credibility.n_segments, N_STAT))
+        self.nominal_gain = design_gain(self.sigma_nominal, self.l1, self.g, design=cfg.design, dt=self.control_dt)
         self.gain = self.nominal_gain.copy()
         self._f = np.zeros((1, 4))
         self._x = np.zeros((4, 4))
@@ -513,12 +396,30 @@ class SelfTuningLQR(PerEnvAgent):
         self._peers = []
         self._reset_one()
 
+    def _initial_free(self) -> NDArray[np.int64]:
+        if self.config.hold == "first-window":
+            return np.arange(6, dtype=np.int64)
+        return self._free_held
+
+    def _new_rls(self, theta: NDArray[np.float64], free: NDArray[np.int64]) -> RLS:
+        c = self.config
+        return RLS(theta, free=free, p0=c.p0, lambda0=c.lambda0, mu=c.mu, trace_max=c.trace_max)
+
+    @property
+    def task(self) -> str:
+        """``config.task``: the task the episode starts in."""
+        return self.config.task
+
+    @property
+    def plausible_ratio(self) -> float:
+        return self.config.credibility.plausible_ratio
+
     # ------------------------------------------------------------------ episode state
-    def _configure_sc(self) -> None:
+    def _configure_sc(self, hanging: bool) -> None:
+        """Configuration slots of the kernel's scalar array for the hanging or upright mode."""
+        c = self.config
         sc = self.sc
-        sc[:] = 0.0
-        hanging = self.task == "hanging"
-        exc = self.hanging_excitation if hanging else self.excitation
+        exc = c.hanging_excitation if hanging else c.excitation
         sc[S_L1], sc[S_G], sc[S_IMAX], sc[S_DT] = self.l1, self.g, self.i_max, self.dt
         sc[S_EXC_AMP], sc[S_RAMP] = exc.amplitude, exc.ramp_rate
         sc[S_TH1S], sc[S_TH1H], sc[S_TH2S], sc[S_TH2H] = (
@@ -526,38 +427,48 @@ class SelfTuningLQR(PerEnvAgent):
         )
         sc[S_HANGING] = 1.0 if hanging else 0.0
         sc[S_REF2] = math.pi if hanging else 0.0
-        sc[S_KP], sc[S_KD] = self.arm_pd
+        sc[S_KP], sc[S_KD] = c.arm_pd
         sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX] = self.rls.mu, self.rls.lambda_inf, self.rls.trace_max
         sc[S_GATE_EVERY], sc[S_GATE_TOL] = self.gate.every, self.gate.tol
         sc[S_EWMA] = self.dt / 1.0
-        sc[S_PRODUCTS] = 1.0 if self.regressor == "products" else 0.0
+        sc[S_PRODUCTS] = 1.0 if c.regressor == "products" else 0.0
 
     def _reset_one(self) -> None:
-        self._configure_sc()
+        c = self.config
+        self.rls = self._new_rls(self.prior, self._initial_free())
+        self._held = c.hold == "model" or not c.fixed
+        self.sc[:] = 0.0
+        self._hanging = c.task == "hanging"
+        self._configure_sc(self._hanging)
+        self.estimator.reference = math.pi if self._hanging else 0.0
         self.fb[:, 8:] = 0.0
         self.estimator.reset()
-        self.rls.theta[:] = self.prior
-        self.rls.reset(self.prior)
         self.gate.reset()
+        self.stats[:] = 0.0
+        self._seg_order: list[int] = [0]
+        self._seg_index = 0
         self.gain[:] = self.nominal_gain
+        self.sigma_design = self.sigma_nominal.copy()
         self._k = 0
-        self._phase = "identify" if self.task == "hanging" else "balance"
+        self._phase = "identify" if self._hanging else "balance"
         self._t_phase = 0.0
-        self._d_design = self.nominal_extension
+        self._d_design = c.nominal_extension
         self._d_tick = math.nan
         self._speed = 0.0
         self._emergency_done = False
         self._confirm = False
+        self._confirm_reason = ""
         self._designed_moving = False
         self._d_ref = math.nan
         self._t_ref = 0.0
         self._t_last_design = 0.0
         self._last = (0.0, 0.0, 0.0)
         self.first_gain: NDArray[np.float64] | None = None
+        self.last_verdict: Verdict | None = None
         self.events: list[dict[str, Any]] = []
         self._hist: dict[str, list[Any]] = {k: [] for k in _HIST_KEYS}
         self.n_redesigns = 0
-        self._pending_start = self.start_estimation or self.task == "hanging"
+        self._pending_start = c.start_estimation or self._hanging
 
     # ------------------------------------------------------------------ properties
     @property
@@ -603,7 +514,7 @@ class SelfTuningLQR(PerEnvAgent):
         if math.isfinite(th1) and math.isfinite(th2) and math.isfinite(d):
             self._last = (th1, th2, d)
             return th1, th2, d, False
-        if self.nan_policy == "raise":
+        if self.config.nan_policy == "raise":
             raise InvalidObservationError(
                 f"observation: expected finite θ1, θ2, d, found {th1!r}, {th2!r}, {d!r} "
                 "(pass nan_policy='hold' to reuse the last finite sample)"
@@ -618,49 +529,124 @@ class SelfTuningLQR(PerEnvAgent):
             self._d_ref, self._t_ref = d, 0.0
         if self._pending_start:
             self._pending_start = False
-            self._start_estimation("start" if self.task == "balance" else "downward identification")
+            self._start_estimation("downward identification" if self._hanging else "start")
         r = self.rls
         g = self.gate
         u = st_step(
             sc, self.fb, self.io, self.estimator.fb, self.estimator.es, self.estimator.io,
             self.estimator.xhat, self.gain, r.theta, r.p, r.free, self.phi, self.yv, r.scal,
-            r.work, r.err, g.buf, g.st, g.now, self.dline, th1, th2,
+            r.work, r.err, g.buf, g.st, g.now, self.dline, self.stats, th1, th2,
         )
         self._k += 1
         if self._k % 10 == 0:
             self._supervise(d)
-        if self._k % self.history_every == 0:
+        if self._k % self.config.history_every == 0:
             self._record(u, d)
         return u
 
+    # ------------------------------------------------------------------ hand-over (pipeline API)
+    def track(self, observation: NDArray[np.floating[Any]]) -> NDArray[np.float64]:
+        """Run only the state estimator on one observation (obs_dim,); returns x̂ (4,) (a copy).
+
+        For a pipeline in which another controller (a swing-up) drives the plant: calling this
+        every sample keeps the velocity filters' history valid, so that ``enter_balance`` needs
+        no filter restart. θ2 is taken from the current reference (π while hanging).
+        """
+        th1, th2, d, _ = self._measure(np.asarray(observation, dtype=np.float64).reshape(-1))
+        est = self.estimator
+        estimator_step(est.fb, est.es, est.io, th1, th2, self.sc[S_REF2], est.xhat)
+        self._d_ref = d if not math.isfinite(self._d_ref) else self._d_ref
+        self._last_d = d
+        return est.xhat.copy()
+
+    def enter_balance(self, gain: ArrayLike, *, sigma: ArrayLike | None = None,
+                      extension: float | None = None) -> None:
+        """Bumpless switch into the upright balance phase with feedback gain ``gain`` (4,).
+
+        For the hand-over from the hanging identification (this agent's ``"hanging"`` phase)
+        or from an external swing-up controller at the catch. What happens:
+
+        - θ2's reference becomes 0 (upright). The state estimator's unwrapped θ2 and its
+          velocity filter are shifted by the same constant (the filters are linear, so their
+          history stays valid: the velocity estimate is continuous across the switch);
+        - the regressor filters and the delay line restart at the next sample (their hanging
+          history holds products of the hanging angle; regressor (5) replaces (21));
+        - the RLS keeps σ̂ (P and λ restart with the next window), the gate restarts, no window
+          is open, the phase is ``"balance"``; the excitation is off;
+        - ``sigma`` (6,) is the model behind ``gain`` (default: σ̂), ``extension`` [m] the
+          length it was designed for (default: the last measured one): the extension trigger
+          counts from there.
+
+        Raises ``InvalidOptionError`` for a gain or σ that is not finite or of the wrong shape.
+        """
+        f = np.asarray(gain, dtype=np.float64).reshape(-1)
+        if f.shape != (4,) or not np.all(np.isfinite(f)):
+            raise InvalidOptionError(f"gain: expected 4 finite numbers, found {gain!r}")
+        model = _six("sigma", sigma, self.rls.theta)
+        d = self._last[2] if extension is None else float(extension)
+        validate.real("extension", d, lo=0.0, hi=self.params.stroke, unit="m")
+        sc = self.sc
+        shift = sc[S_REF2]  # θ2 − 0 = (θ2 − ref) + ref
+        est = self.estimator
+        if est.es[E_INIT] != 0.0:
+            # new deviation from upright, re-centred into [-π, π) (a swing-up may have turned
+            # the pendulum over several times); the velocity filter's state gets the steady
+            # state of the same constant offset added, which by linearity is the state it
+            # would have had with that offset on its whole history
+            delta = wrap(est.es[E_DEV2] + shift) - est.es[E_DEV2]
+            est.es[E_DEV2] += delta
+            z = est.fb.copy()
+            z[:, 8:] = 0.0
+            df2t_steady(z, np.array([0.0, delta]), 0, 2)
+            est.fb[1, 8:] += z[1, 8:]
+        sc[S_ESTIMATE] = 0.0
+        sc[S_EXC_TARGET] = 0.0
+        sc[S_EXC_CUR] = 0.0
+        sc[S_STOPPED] = 0.0
+        self._hanging = False
+        self._configure_sc(False)
+        est.reference = 0.0
+        sc[S_INIT] = 0.0  # the regressor bank restarts at steady state at the next sample
+        sc[S_STEP] = 0.0
+        self.gate.reset()
+        self.gain[:] = f
+        self.sigma_design = model.copy()
+        self._d_design = d
+        self._t_last_design = self.time
+        self._pending_start = False
+        self._set_phase("balance")
+        self.events.append({"t": self.time, "event": "enter balance", "reason": "hand-over",
+                            "gain": f.tolist(), "sigma_hat": model.tolist()})
+
     # ------------------------------------------------------------------ supervision
     def _supervise(self, d: float) -> None:
+        c = self.config
         t = self.time
         ph = self._phase
-        if abs(d - self._d_ref) > self.settle_band:
+        if abs(d - self._d_ref) > c.settle_band:
             self._d_ref, self._t_ref = d, t
         # extension speed over the last supervision tick, smoothed (time constant ≈ 50 ms)
         if math.isfinite(self._d_tick):
             v = abs(d - self._d_tick) / (10.0 * self.dt)
             self._speed += 0.2 * (v - self._speed)
         self._d_tick = d
-        too_fast = self._speed > self.excite_speed_max
+        too_fast = self._speed > c.excite_speed_max
         if ph == "balance":
             reason, action = None, None
-            if self._confirm and t - self._t_last_design >= self.settle_time:
+            if self._confirm and t - self._t_last_design >= c.settle_time:
                 self._confirm = False
-                reason, action = "confirm the emergency redesign", "estimate"
-            elif abs(d - self._d_design) > self.extension_threshold:
+                reason, action = self._confirm_reason, "estimate"
+            elif abs(d - self._d_design) > c.extension_threshold:
                 reason, action = f"extension moved {self._d_design:.3f} → {d:.3f} m", "settle"
-            elif self._designed_moving and t - self._t_ref >= self.settle_time:
+            elif self._designed_moving and t - self._t_ref >= c.settle_time:
                 # the last design was made on a moving extension; refine it now that it rests
                 self._designed_moving = False
                 reason, action = "extension at rest after a design made while it moved", "estimate"
-            elif self.error_threshold is not None and self.sc[S_Y2] > self.error_min_power and (
-                self.sc[S_ERR2] > self.error_threshold * self.sc[S_Y2]
+            elif c.error_threshold is not None and self.sc[S_Y2] > c.error_min_power and (
+                self.sc[S_ERR2] > c.error_threshold * self.sc[S_Y2]
             ):
                 reason, action = f"prediction error ratio {self.sc[S_ERR2] / self.sc[S_Y2]:.3g}", "estimate"
-            elif self.retune_period is not None and t - self._t_last_design >= self.retune_period:
+            elif c.retune_period is not None and t - self._t_last_design >= c.retune_period:
                 reason, action = "periodic", "estimate"
             if reason is not None:
                 self.events.append({"t": t, "event": "trigger", "reason": reason})
@@ -669,42 +655,77 @@ class SelfTuningLQR(PerEnvAgent):
                 else:
                     self._start_estimation(reason)
         elif ph == "settle":
-            if t - self._t_ref >= self.settle_time or (t - self._t_phase >= self.settle_max and not too_fast):
-                self._start_estimation("extension settled" if t - self._t_ref >= self.settle_time else "settle timeout")
+            if t - self._t_ref >= c.settle_time or (t - self._t_phase >= c.settle_max and not too_fast):
+                self._start_estimation("extension settled" if t - self._t_ref >= c.settle_time else "settle timeout")
         elif ph in ("estimate", "identify"):
             if ph == "estimate" and too_fast:
                 # a fast-moving extension makes the old gain and the estimate both stale, and the
                 # excitation on top of that topples the pendulum: pause until it slows down
+                self._stop_excitation()
                 self.sc[S_ESTIMATE] = 0.0
-                self.sc[S_EXC_TARGET] = 0.0
                 self._set_phase("settle")
                 self.events.append({"t": t, "event": "window paused",
                                     "reason": f"extension moving at {self._speed:.3f} m/s"})
                 return
             elapsed = t - self._t_phase
+            self._advance_segment(elapsed)
+            if self.sc[S_STOPPED] > 0.0:
+                # the kernel latched the excitation off: an angle reached its hard bound
+                self._end_estimation(False, "excitation stopped: an angle reached the excitation's hard bound")
+                return
             if (
-                self.auto_redesign and ph == "estimate" and not self._emergency_done
-                and abs(self.estimator.xhat[2]) > self.emergency_theta2 and elapsed >= self.emergency_min_time
+                c.auto_redesign and ph == "estimate" and not self._emergency_done
+                and abs(self.estimator.xhat[2]) > c.emergency_theta2 and elapsed >= c.emergency_min_time
             ):
                 # the old gain is visibly failing under the excitation: switch to the gain of the
-                # current estimate now (if plausible and stabilizing)
+                # current estimate now, if credible; otherwise stop exciting at once
                 self._emergency_done = True
-                ok, why = self.try_redesign()
+                ok, why = self._redesign_from_window(emergency=True)
                 if ok:
-                    # stop exciting now; a confirmation window under the new gain follows
-                    self._end_estimation(True, f"emergency at |θ2| = {abs(self.estimator.xhat[2]):.3f} rad: {why}")
+                    self._end_estimation(True, f"emergency at |θ2| = {abs(self.estimator.xhat[2]):.3f} rad: {why}",
+                                         emergency=True)
                     self._confirm = True
+                    self._confirm_reason = "confirm the emergency redesign"
                     return
+                self._stop_excitation()
                 self.events.append({"t": t, "event": "emergency redesign refused", "reason": why})
-            if self.auto_redesign and elapsed >= self.min_estimate_time and self.gate.converged:
-                ok, why = self.try_redesign()
+                self._end_estimation(False, "emergency redesign refused, excitation stopped: " + why)
+                return
+            if c.auto_redesign and elapsed >= c.min_estimate_time and self.gate.converged:
+                ok, why = self._redesign_from_window(emergency=False)
                 if ok:
                     self._end_estimation(True, "gate converged, " + why)
                     return
-                if not self.events or self.events[-1].get("reason") != why:
+                if why.startswith(_NOT_YET):
+                    if not self.events or self.events[-1].get("reason") != why:
+                        self.events.append({"t": t, "event": "not yet credible", "reason": why})
+                else:
+                    self._stop_excitation()
                     self.events.append({"t": t, "event": "redesign refused", "reason": why})
-            if elapsed >= self.max_estimate_time and self.auto_redesign:
+                    self._end_estimation(False, "redesign refused, excitation stopped: " + why)
+                    return
+            if elapsed >= c.max_estimate_time and c.auto_redesign:
                 self._end_estimation(False, "max_estimate_time reached without an accepted estimate")
+
+    def _stop_excitation(self) -> None:
+        """Excitation off from the next sample on (no fade: a refused or unsafe window)."""
+        self.sc[S_EXC_TARGET] = 0.0
+        self.sc[S_EXC_CUR] = 0.0
+        self.sc[S_STOPPED] = 1.0
+
+    def _advance_segment(self, elapsed: float) -> None:
+        """Switch the statistics ring to a new row every ``segment_time`` of the window."""
+        cred = self.config.credibility
+        k = int(elapsed / cred.segment_time)
+        if k == self._seg_index:
+            return
+        self._seg_index = k
+        row = k % self.stats.shape[0]
+        self.stats[row] = 0.0
+        self.sc[S_SEG] = row
+        self._seg_order.append(row)
+        if len(self._seg_order) > self.stats.shape[0]:
+            self._seg_order.pop(0)
 
     def _set_phase(self, ph: str) -> None:
         self._phase = ph
@@ -713,23 +734,45 @@ class SelfTuningLQR(PerEnvAgent):
     def _start_estimation(self, reason: str) -> None:
         self.rls.reset(self.rls.theta)
         self.gate.reset()
+        self.stats[:] = 0.0
+        self._seg_order = [0]
+        self._seg_index = 0
         sc = self.sc
+        sc[S_SEG] = 0.0
+        sc[S_STOPPED] = 0.0
         sc[S_ESTIMATE] = 1.0
         sc[S_EXC_TARGET] = sc[S_EXC_AMP]
         sc[S_EXC_T] = 0.0
         self._d_est0 = self._d_ref
         self._emergency_done = False
-        self._set_phase("identify" if self.task == "hanging" and self.first_gain is None else "estimate")
+        self._set_phase("identify" if self._hanging and self.first_gain is None else "estimate")
         self.events.append({"t": self.time, "event": "estimate", "reason": reason})
 
-    def _end_estimation(self, success: bool, why: str) -> None:
+    def _end_estimation(self, success: bool, why: str, emergency: bool = False) -> None:
+        c = self.config
         sc = self.sc
         sc[S_ESTIMATE] = 0.0
         sc[S_EXC_TARGET] = 0.0
-        self._designed_moving = success and abs(self._d_ref - self._d_est0) > self.settle_band
+        self._designed_moving = success and abs(self._d_ref - self._d_est0) > c.settle_band
         self._d_design = self._d_ref
         self._t_last_design = self.time
-        if self.task == "hanging" and self.first_gain is None:
+        if not success:
+            # a refused estimate is no prior for the next window: back to the model in use
+            self.rls.theta[:] = self.sigma_design
+        if success and not emergency and not self._held:
+            # the first window of this plant that converged and was accepted (an emergency
+            # estimate is rushed): hold the fixed entries at its values from now on
+            self._held = True
+            self.rls = self._new_rls(self.rls.theta.copy(), self._free_held)
+            sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX] = self.rls.mu, self.rls.lambda_inf, self.rls.trace_max
+            self.events.append({"t": self.time, "event": "hold",
+                                "reason": f"σ{[i + 1 for i in c.fixed]} held at this window's estimate",
+                                "sigma_hat": self.rls.theta.tolist()})
+            # one more window with the fewer free parameters refines σ2, σ3 (section 7: holding
+            # σ1, σ6 converges faster and with less noise than estimating all six)
+            self._confirm = True
+            self._confirm_reason = f"refine with σ{[i + 1 for i in c.fixed]} held"
+        if self._hanging and self.first_gain is None:
             if success:
                 self.first_gain = self.gain.copy()
             self._set_phase("hanging")
@@ -739,49 +782,80 @@ class SelfTuningLQR(PerEnvAgent):
                             "gain": self.gain.tolist(), "sigma_hat": self.rls.theta.tolist()})
 
     def plausible(self, sig: NDArray[np.float64]) -> tuple[bool, str]:
-        """Whether σ̂ may be designed on (module docstring), and why not."""
-        if not np.all(np.isfinite(sig)):
-            return False, f"σ̂ not finite: {sig.tolist()}"
-        s1, s2, s3 = float(sig[0]), float(sig[1]), float(sig[2])
-        if not (s1 > 0 and s2 > 0 and s3 > 0):
-            return False, f"expected σ1, σ2, σ3 > 0, found {s1:.4g}, {s2:.4g}, {s3:.4g}"
-        det = s1 * s2 - s3 * s3 * self.l1 * self.l1 / 4.0
-        if not det > 0:
-            return False, f"expected det = σ1σ2 − σ3²l1²/4 > 0, found {det:.4g}"
-        ratio = self.plausible_ratio
-        for j in range(3):
-            q = float(sig[j]) / float(self.sigma_nominal[j])
-            if not 1.0 / ratio <= q <= ratio:
-                return False, f"σ̂{j + 1}/nominal = {q:.3g}, expected within [1/{ratio:g}, {ratio:g}]"
-        return True, "plausible"
+        """Whether σ̂ may be designed on at all (``agents.credibility.plausible``), and why not."""
+        return plausible(sig, self.sigma_nominal, self.l1, self.plausible_ratio)
 
-    def try_redesign(self, sig: ArrayLike | None = None) -> tuple[bool, str]:
-        """Redesign F from σ̂ (or ``sig``) if plausible and stabilizing; returns (done, reason).
-
-        The gain is unchanged when (False, reason) is returned.
-        """
-        s = self.rls.theta.copy() if sig is None else np.asarray(sig, dtype=np.float64).copy()
-        ok, why = self.plausible(s)
-        if not ok:
-            return False, why
+    def _design(self, sig: NDArray[np.float64]) -> tuple[NDArray[np.float64] | None, str]:
+        """LQR gain on A(σ) (friction clipped at 0), verified stabilizing; (None, why) on failure."""
+        s = sig.copy()
         s[3:] = np.maximum(s[3:], 0.0)
         a, b = linear_matrices(s, self.l1, self.g)
-        if self.design == "continuous":
+        if self.config.design == "continuous":
             # the kernel verifies the Riccati residual and that A(σ̂) − B F is stable
             status, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
             if status != 0:
-                return False, f"LQR on A(σ̂) failed (kernel status {status}: see agents.lqr._lqr_kernel)"
-            f = self._f[0]
-        else:
-            try:
-                f = design_gain(s, self.l1, self.g, design="sampled", dt=self.dt)
-            except ArithmeticError as e:
-                return False, f"LQR on A(σ̂) failed: {e}"
-            if not np.all(np.linalg.eigvals(a - b @ f.reshape(1, 4)).real < 0):
-                return False, "the new gain does not stabilize A(σ̂)"
-        self.gain[:] = f
-        self.n_redesigns += 1
+                return None, f"LQR on A(σ̂) failed (kernel status {status}: see agents.lqr._lqr_kernel)"
+            return self._f[0].copy(), "ok"
+        try:
+            f = design_gain(s, self.l1, self.g, design="sampled", dt=self.dt)
+        except ArithmeticError as e:
+            return None, f"LQR on A(σ̂) failed: {e}"
+        if not np.all(np.linalg.eigvals(a - b @ f.reshape(1, 4)).real < 0):
+            return None, "the new gain does not stabilize A(σ̂)"
+        return f, "ok"
+
+    def try_redesign(self, sig: ArrayLike | None = None) -> tuple[bool, str]:
+        """Redesign F from ``sig`` if plausible and stabilizing; returns (done, reason).
+
+        No data check: for a model from elsewhere (the running estimate goes through the
+        credibility checks of ``agents.credibility`` in the supervisor instead). Without ``sig``,
+        σ̂ with the same checks as a window's redesign. The gain is unchanged when (False,
+        reason) is returned.
+        """
+        if sig is None:
+            return self._redesign_from_window(emergency=False)
+        s = np.asarray(sig, dtype=np.float64).copy()
+        ok, why = self.plausible(s)
+        if not ok:
+            return False, why
+        f, why = self._design(s)
+        if f is None:
+            return False, why
+        self._install(f, s)
         return True, "σ̂ plausible, closed loop stable"
+
+    def _install(self, f: NDArray[np.float64], s: NDArray[np.float64]) -> None:
+        self.gain[:] = f
+        self.sigma_design = s.copy()
+        self.n_redesigns += 1
+
+    def _redesign_from_window(self, emergency: bool) -> tuple[bool, str]:
+        """Design on σ̂ and install the gain if σ̂ is credible on the window's data.
+
+        A refusal whose reason starts with ``_NOT_YET`` means "wait for more data" (the window
+        goes on); any other refusal is final for the window. In an emergency the halves need
+        not agree (the old gain is failing; the estimate only has to beat the model in use).
+        """
+        s = self.rls.theta.copy()
+        ok, why = self.plausible(s)
+        if not ok:
+            return False, why
+        f, why = self._design(s)
+        if f is None:
+            return False, why
+        cred = self.config.credibility
+        n_recent = int(math.ceil(cred.recent_time / cred.segment_time)) + 1
+        order = self._seg_order[-n_recent:]
+        verdict = assess(cred, s, f, self.sigma_design, self.gain, self.stats, order,
+                         self.rls.free, self.l1, self.g, halves=not emergency)
+        self.last_verdict = verdict
+        if not verdict.ok:
+            if verdict.reason.startswith(("half-window", "not enough")):
+                return False, _NOT_YET + verdict.reason
+            return False, verdict.reason
+        self._install(f, s)
+        return True, verdict.reason
+
 
     # ------------------------------------------------------------------ history
     def _record(self, u: float, d: float) -> None:
@@ -800,6 +874,23 @@ class SelfTuningLQR(PerEnvAgent):
         h["error_ratio"].append(self.sc[S_ERR2] / y2 if y2 > 0 else math.nan)
         h["forgetting"].append(self.rls.scal[0])
         h["trace"].append(self.rls.scal[3])
+
+
+_NOT_YET = "not yet: "
+"""Prefix of a refusal that only asks for more data (the window goes on)."""
+
+
+def _six(name: str, value: ArrayLike | None, default: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``value`` as 6 finite floats (a copy), or a copy of ``default``."""
+    if value is None:
+        return np.asarray(default, dtype=np.float64).copy()
+    try:
+        out = np.asarray(value, dtype=np.float64).reshape(-1).copy()
+    except (TypeError, ValueError):
+        raise InvalidOptionError(f"{name}: expected 6 finite numbers, found {value!r}") from None
+    if out.shape != (6,) or not np.all(np.isfinite(out)):
+        raise InvalidOptionError(f"{name}: expected 6 finite numbers, found {value!r}")
+    return out
 
 
 _HIST_KEYS = ("t", "phase", "sigma_hat", "eig", "gain", "u", "excitation", "theta1", "theta2",

@@ -64,6 +64,9 @@ class AgentSpec:
     obs_mode: str
     control_dt: float
     """Control period [s]."""
+    kwargs: tuple[tuple[str, Any], ...] = ()
+    """Extra keyword arguments of the agent's factory, as (name, value) pairs (e.g. an agent
+    configuration compared in ``benchmarks/mismatch.py``)."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +84,10 @@ class EpisodeSpec:
     """Return the decimated trajectory (for the time-series plots)."""
     record_period: float = 0.005
     """Sample period of the returned trajectory [s]."""
+    options: tuple[tuple[str, Any], ...] = ()
+    """Reset options that replace the scenario's, as (key, value) pairs: e.g. ``("params",
+    {...})`` for a plant that differs from the nominal one (``benchmarks/families.py``), or
+    ``("extension", {...})`` for a per-episode profile."""
 
 
 @dataclass
@@ -99,6 +106,9 @@ class EpisodeResult:
     trajectory: dict[str, NDArray[np.float64]] | None = None
     phases: list[str] = field(default_factory=list)
     """Phase names; the trajectory's ``phase`` column holds indices into this list."""
+    final: dict[str, list[float]] = field(default_factory=dict)
+    """At the last step: ``sigma`` (true σ, 6), ``extension`` ([d] m), and where the agent has
+    them ``sigma_hat`` (6) and ``gain`` (F, 4)."""
 
 
 def nominal_params() -> PlantParams:
@@ -111,7 +121,8 @@ def build_agent(spec: AgentSpec) -> Agent:
     if spec.name == REFERENCE_AGENT:
         return ReferenceLQR(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params())
     return make_agent(
-        spec.name, obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params()
+        spec.name, obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params(),
+        **dict(spec.kwargs),
     )
 
 
@@ -175,7 +186,9 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
         )
     env = gym.make(ENV_ID, obs_mode=spec.agent.obs_mode, control_dt=dt, max_episode_steps=n_max)
     agent = build_agent(spec.agent)
-    obs, info = env.reset(seed=spec.seed, options=scenario.reset_options())
+    options = scenario.reset_options()
+    options.update(dict(spec.options))
+    obs, info = env.reset(seed=spec.seed, options=options)
     agent.reset()
     push = disturbance(scenario, n_max, dt)
     pushed = bool(np.any(push))
@@ -265,6 +278,14 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
     if gain is not None:
         m["redesigns"] = float(metrics.count_redesigns(gain[:n]))
 
+    final: dict[str, list[float]] = {}
+    if n:
+        final["sigma"] = sigma[n - 1].tolist()
+        final["extension"] = [float(extension[n - 1])]
+        if sigma_hat is not None:
+            final["sigma_hat"] = sigma_hat[n - 1].tolist()
+        if gain is not None:
+            final["gain"] = gain[n - 1].tolist()
     trajectory = None
     if spec.record:
         every = max(1, int(round(spec.record_period / dt)))
@@ -286,4 +307,5 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
         error=error,
         trajectory=trajectory,
         phases=phase_names,
+        final=final,
     )

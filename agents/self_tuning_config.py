@@ -1,0 +1,191 @@
+"""``SelfTuningConfig``: every setting of ``agents.self_tuning.SelfTuningLQR``, validated once.
+
+A frozen dataclass: every field is checked in ``__post_init__`` (type, range, consistency),
+so that a bad setting fails when the agent is built with an ``InvalidOptionError`` naming the
+field, what was expected and what was found, never at sample 9 on hardware. The agent's
+keyword constructor builds one from its keyword arguments (``SelfTuningLQR(tau_f=0.02)`` is
+``SelfTuningLQR(config=SelfTuningConfig(tau_f=0.02))``); settings that depend on the plant
+(``nominal_extension`` against the stroke) are checked by the agent against its ``params``.
+
+Nested configurations: ``excitation`` and ``hanging_excitation`` (``agents.excitation``),
+``credibility`` (``agents.credibility``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from agents import validate as v
+from agents.credibility import CredibilityConfig
+from agents.excitation import ExcitationConfig
+from rip_env.errors import InvalidOptionError
+
+TASKS = ("balance", "hanging")
+HOLDS = ("model", "first-window")
+REGRESSORS = ("paper", "products")
+DESIGNS = ("continuous", "sampled")
+NAN_POLICIES = ("raise", "hold")
+
+
+def _hanging_excitation() -> ExcitationConfig:
+    return ExcitationConfig(amplitude=2.0, theta2_soft=0.8, theta2_hard=1.4, theta1_soft=1.0, theta1_hard=2.0)
+
+
+@dataclass(frozen=True)
+class SelfTuningConfig:
+    """Settings of the self-tuning agent (units in the field docs; ``SelfTuningLQR`` for the rules)."""
+
+    task: str = "balance"
+    """``"balance"`` (start upright) or ``"hanging"`` (start with the downward identification)."""
+    fixed: tuple[int, ...] = (0, 5)
+    """Indices of σ held fixed in the upright windows (default σ1, σ6, section 7); () frees all."""
+    hold: str = "first-window"
+    """Where the fixed entries' values come from. ``"first-window"``: the first estimation window
+    of the episode (the hanging identification, or the first upright window) estimates all six;
+    the later windows hold the fixed entries at that window's estimate, i.e. at values
+    identified on *this* plant. ``"model"``: they are held at the model the agent was built
+    with (``sigma0``) from the start; right when ``sigma0`` was identified on this plant (e.g.
+    the hanging estimate handed over by a pipeline), wrong when it is the nominal model of a
+    plant that differs (issue 11)."""
+    tau_f: float = 0.03
+    """Regressor filter time constant τf [s] (Table 3: 0.01-0.03)."""
+    tau_v: float = 3e-3
+    """Velocity filter time constant of the feedback state [s]."""
+    regressor: str = "products"
+    """``"products"`` or ``"paper"`` (``agents.self_tuning.build_regressor``)."""
+    tau_s: float = 1e-3
+    """Time constant of the fast derivative filters inside the product terms [s]."""
+    excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
+    """Excitation of the upright windows."""
+    hanging_excitation: ExcitationConfig = field(default_factory=_hanging_excitation)
+    """Excitation of the hanging identification (wider angle bounds)."""
+    p0: float = 1e2
+    """Initial RLS covariance p0·I at each window."""
+    lambda0: float = 0.98
+    """Initial forgetting factor λ(0) of a window, in (0, 1]."""
+    mu: float = 2e-3
+    """Forgetting recursion constant μ of (19), in (0, 1]."""
+    trace_max: float | None = None
+    """Cap on tr P (None: 10·nf·p0)."""
+    gate_window: int = 1000
+    """Eigenvalue gate window [samples]."""
+    gate_every: int = 10
+    """Evaluate the eigenvalues every this many samples."""
+    gate_tol: float = 0.02
+    """Relative eigenvalue tolerance of the gate, in (0, 1)."""
+    min_estimate_time: float = 2.0
+    """Shortest estimation window [s]."""
+    max_estimate_time: float = 20.0
+    """Longest estimation window [s]."""
+    extension_threshold: float = 0.03
+    """Extension change since the last design that triggers a re-tuning [m]."""
+    nominal_extension: float = 0.0
+    """Extension at which ``sigma0`` holds [m] (checked against the plant's stroke)."""
+    excite_speed_max: float = 0.1
+    """No window opens or stays open while the extension moves faster than this [m/s]."""
+    emergency_theta2: float = 0.15
+    """|θ2| [rad] in a window from which the running estimate's gain is installed at once."""
+    emergency_min_time: float = 0.5
+    """Earliest time in a window for the emergency rule [s]."""
+    settle_band: float = 2e-3
+    """The extension is at rest while it stays within this band [m]."""
+    settle_time: float = 0.3
+    """... for this long [s]."""
+    settle_max: float = 1.0
+    """Longest wait for the extension to settle before a window opens anyway [s]."""
+    error_threshold: float | None = None
+    """Prediction-error trigger (relative), or None (off)."""
+    error_min_power: float = 0.05
+    """Filtered current power below which the prediction-error trigger stays quiet [A²]."""
+    retune_period: float | None = None
+    """Periodic re-tuning [s], or None."""
+    start_estimation: bool = False
+    """Open an estimation window at the first sample (section 5's experiment)."""
+    auto_redesign: bool = True
+    """Redesign on convergence; False keeps estimating (Table 3's fixed-length run)."""
+    design: str = "continuous"
+    """``"continuous"`` (the compiled Hamiltonian redesign) or ``"sampled"``."""
+    arm_pd: tuple[float, float] = (10.0, 1.5)
+    """(kp A/rad, kd A s/rad) of the arm loop in the hanging identification."""
+    nan_policy: str = "raise"
+    """``"raise"`` or ``"hold"`` for non-finite observations."""
+    history_every: int = 10
+    """Record the history every this many samples."""
+    credibility: CredibilityConfig = field(default_factory=CredibilityConfig)
+    """When a candidate model may be designed on (``agents.credibility``)."""
+
+    def __post_init__(self) -> None:
+        v.choice("task", self.task, TASKS)
+        v.choice("hold", self.hold, HOLDS)
+        v.choice("regressor", self.regressor, REGRESSORS)
+        v.choice("design", self.design, DESIGNS)
+        v.choice("nan_policy", self.nan_policy, NAN_POLICIES)
+        try:
+            fixed = tuple(self.fixed)
+        except TypeError:
+            raise InvalidOptionError(f"fixed: expected a tuple of indices in [0, 5], found {self.fixed!r}") from None
+        if (
+            any(isinstance(i, bool) or not isinstance(i, int) or not 0 <= i <= 5 for i in fixed)
+            or len(set(fixed)) != len(fixed) or len(fixed) >= 6
+        ):
+            raise InvalidOptionError(
+                f"fixed: expected distinct indices in [0, 5], not all of them, found {self.fixed!r}"
+            )
+        object.__setattr__(self, "fixed", tuple(sorted(fixed)))
+        for name in ("tau_f", "tau_v", "tau_s", "p0", "min_estimate_time", "max_estimate_time",
+                     "extension_threshold", "excite_speed_max", "emergency_theta2", "settle_band",
+                     "settle_time", "settle_max"):
+            v.positive(name, getattr(self, name))
+        for name in ("emergency_min_time", "error_min_power", "nominal_extension"):
+            v.non_negative(name, getattr(self, name))
+        v.real("lambda0", self.lambda0, lo=0.0, hi=1.0, lo_open=True)
+        v.real("mu", self.mu, lo=0.0, hi=1.0, lo_open=True)
+        v.real("gate_tol", self.gate_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+        v.optional_positive("trace_max", self.trace_max)
+        v.optional_positive("error_threshold", self.error_threshold)
+        v.optional_positive("retune_period", self.retune_period, "s")
+        v.integer("gate_every", self.gate_every, lo=1)
+        v.integer("gate_window", self.gate_window, lo=2 * self.gate_every)
+        v.integer("history_every", self.history_every, lo=1)
+        v.boolean("start_estimation", self.start_estimation)
+        v.boolean("auto_redesign", self.auto_redesign)
+        if self.min_estimate_time > self.max_estimate_time:
+            raise InvalidOptionError(
+                f"min_estimate_time: expected <= max_estimate_time = {self.max_estimate_time!r} s, "
+                f"found {self.min_estimate_time!r}"
+            )
+        try:
+            kp, kd = self.arm_pd
+        except (TypeError, ValueError):
+            raise InvalidOptionError(f"arm_pd: expected (kp, kd), two numbers >= 0, found {self.arm_pd!r}") from None
+        v.non_negative("arm_pd[0] (kp)", kp)
+        v.non_negative("arm_pd[1] (kd)", kd)
+        object.__setattr__(self, "arm_pd", (float(kp), float(kd)))
+        v.instance("excitation", self.excitation, ExcitationConfig)
+        v.instance("hanging_excitation", self.hanging_excitation, ExcitationConfig)
+        v.instance("credibility", self.credibility, CredibilityConfig)
+
+    @classmethod
+    def from_kwargs(cls, base: SelfTuningConfig | None = None, **kwargs: Any) -> SelfTuningConfig:
+        """``base`` (default: the defaults) with ``kwargs`` replaced; unknown names are an error.
+
+        ``plausible_ratio`` (a field of ``CredibilityConfig``) is accepted here too, for the
+        callers of the keyword constructor from before the credibility checks.
+        """
+        known = {f.name for f in dataclasses.fields(cls)}
+        cred_known = {f.name for f in dataclasses.fields(CredibilityConfig)}
+        cred = {k: kwargs.pop(k) for k in list(kwargs) if k not in known and k in cred_known}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise InvalidOptionError(
+                f"SelfTuningLQR: unknown option(s) {unknown}; expected some of {sorted(known | cred_known)}"
+            )
+        for name in ("excitation", "hanging_excitation", "credibility"):
+            if name in kwargs and kwargs[name] is None:
+                del kwargs[name]
+        cfg = base if base is not None else cls()
+        if cred:
+            kwargs["credibility"] = dataclasses.replace(kwargs.get("credibility", cfg.credibility), **cred)
+        return dataclasses.replace(cfg, **kwargs)

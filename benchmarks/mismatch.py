@@ -1,0 +1,157 @@
+"""Self-tuning against fixed-lqr on plants that are not the nominal one (issue 11, upright start).
+
+    python benchmarks/mismatch.py [--family tuning|held-out] [--n N] [--variants a,b] [--workers 2]
+
+Every member of a ``benchmarks.families`` family runs one ``task="balance"`` episode (upright
+start, realistic sensors, the ``nominal`` scenario's reset options with the member's plant and
+an extension step 0 → its length at ``--at`` s) per agent, with the same seed for every
+agent. The agents are told only ``PlantParams()``. Figures per self-tuning variant:
+
+- fall rate, next to ``fixed-lqr``'s on the same episodes;
+- **paired losses**: episodes where the variant falls and fixed-lqr stays up (target 0);
+- σ̂2, σ̂3 error at the end: the share of episodes with both within 5 % (target ≥ 95 %) and the
+  median / worst error;
+- the final gain against the LQR designed on the true σ at the final length: share with every
+  entry within 5 %, median / worst of the largest entry error.
+
+Variants (``VARIANTS``) are agent configurations (keyword arguments of ``SelfTuningLQR``) so
+that the options of holding σ1, σ6 can be compared on the same plants. Rollouts go through
+``benchmarks.episode.run_episode`` and ``benchmarks.executors.run_local``. ``--json PATH``
+writes every episode's figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from agents.fixed_lqr import design_gain  # noqa: E402
+from benchmarks.episode import AgentSpec, EpisodeResult, EpisodeSpec  # noqa: E402
+from benchmarks.executors import run_local  # noqa: E402
+from benchmarks.families import HELD_OUT_SEED, TUNING_SEED, FamilyMember, family  # noqa: E402
+from rip_env.params import PlantParams  # noqa: E402
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "default": {},
+    "nominal-fixed": {"hold": "model"},
+    "all-free": {"fixed": ()},
+    "first-window": {"hold": "first-window", "start_estimation": False},
+}
+"""Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
+what ``make_agent("self-tuning")`` builds; ``nominal-fixed`` holds σ1, σ6 at the nominal values
+all along (the agent before issue 11); ``all-free`` estimates all six in every window;
+``first-window`` estimates all six in the first window and holds σ1, σ6 at that window's values
+afterwards, without an identification window at the start."""
+
+TOL = 0.05
+"""Relative tolerance of the σ̂ and gain figures."""
+
+
+def specs_for(members: list[FamilyMember], variants: list[str], duration: float, at: float) -> list[EpisodeSpec]:
+    """One ``fixed-lqr`` episode and one per variant for every member."""
+    agents = [AgentSpec("fixed-lqr", "sensors", 1e-3)] + [
+        AgentSpec("self-tuning", "sensors", 1e-3, tuple(sorted(VARIANTS[v].items()))) for v in variants
+    ]
+    out = []
+    for m in members:
+        options = (("params", m.params), ("extension", m.extension(at)))
+        for a in agents:
+            out.append(EpisodeSpec(len(out), a, "nominal", m.seed, duration, options=options))
+    return out
+
+
+def _figures(r: EpisodeResult, plant: PlantParams) -> dict[str, Any]:
+    up = not r.terminated
+    out: dict[str, Any] = {"up": up, "steps": r.n_steps, "error": r.error}
+    fin = r.final
+    if "sigma_hat" in fin:
+        s, sh = np.array(fin["sigma"]), np.array(fin["sigma_hat"])
+        out["sigma_err"] = (np.abs(sh[1:3] - s[1:3]) / np.abs(s[1:3])).tolist()
+    if "gain" in fin:
+        f_true = design_gain(np.array(fin["sigma"]), plant.arm_length, plant.gravity)
+        out["gain_err"] = float(np.max(np.abs(np.array(fin["gain"]) - f_true) / np.abs(f_true)))
+    return out
+
+
+def summarize(rows: list[dict[str, Any]], variants: list[str]) -> str:
+    """Markdown table of the figures of the module docstring."""
+    n = len(rows)
+    fixed_up = np.array([r["fixed-lqr"]["up"] for r in rows])
+    lines = [
+        f"{n} plants; fixed-lqr falls in {int(np.sum(~fixed_up))} ({100 * np.mean(~fixed_up):.0f} %).",
+        "",
+        "| variant | falls | falls where fixed-lqr stays up | σ̂2,3 within 5 % | σ̂2,3 err median / worst [%] "
+        "| gain within 5 % | gain err median / worst [%] |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for v in variants:
+        up = np.array([r[v]["up"] for r in rows])
+        losses = int(np.sum(fixed_up & ~up))
+        se = np.array([max(r[v].get("sigma_err", [math.nan])) for r in rows])
+        ge = np.array([r[v].get("gain_err", math.nan) for r in rows])
+        ok_s = np.mean(se <= TOL)
+        ok_g = np.mean(ge <= TOL)
+        lines.append(
+            f"| {v} | {int(np.sum(~up))} ({100 * np.mean(~up):.0f} %) | {losses} | {100 * ok_s:.0f} % "
+            f"| {100 * np.nanmedian(se):.1f} / {100 * np.nanmax(se):.1f} | {100 * ok_g:.0f} % "
+            f"| {100 * np.nanmedian(ge):.1f} / {100 * np.nanmax(ge):.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> str:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--family", choices=("tuning", "held-out"), default="tuning")
+    ap.add_argument("--n", type=int, default=20, help="plants in the family (default 20)")
+    ap.add_argument("--first", type=int, default=0, help="skip the first plants of the family")
+    ap.add_argument("--variants", default="default",
+                    help=f"comma-separated, from {list(VARIANTS)} (default: default)")
+    ap.add_argument("--duration", type=float, default=30.0, help="episode length [s]")
+    ap.add_argument("--at", type=float, default=3.0, help="time of the extension step [s]")
+    ap.add_argument("--workers", type=int, default=2, help="local processes (at most 2 here)")
+    ap.add_argument("--json", default=None, help="write every episode's figures to this file")
+    args = ap.parse_args(argv)
+    variants = [v for v in args.variants.split(",") if v]
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        ap.error(f"--variants: expected names from {list(VARIANTS)}, found {unknown}")
+    if args.n < 1 or args.first < 0:
+        ap.error(f"--n: expected >= 1 and --first >= 0, found {args.n}, {args.first}")
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    seed = TUNING_SEED if args.family == "tuning" else HELD_OUT_SEED
+    members = family(seed, args.first + args.n)[args.first:]
+    specs = specs_for(members, variants, args.duration, args.at)
+    t0 = time.perf_counter()
+    results = run_local(specs, workers=args.workers)
+    per = 1 + len(variants)
+    rows = []
+    for j, m in enumerate(members):
+        block = results[j * per:(j + 1) * per]
+        plant = m.plant()
+        row: dict[str, Any] = {"index": m.index, "seed": m.seed, "length": m.length, "factors": m.factors,
+                               "fixed-lqr": _figures(block[0], plant)}
+        for v, r in zip(variants, block[1:]):
+            row[v] = _figures(r, plant)
+        rows.append(row)
+    text = (f"# benchmarks/mismatch.py --family {args.family} --n {args.n}"
+            f"{f' --first {args.first}' if args.first else ''} --variants {','.join(variants)} "
+            f"({time.perf_counter() - t0:.0f} s)\n\n" + summarize(rows, variants))
+    print(text)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1), encoding="utf-8")
+    return text
+
+
+if __name__ == "__main__":
+    main()
