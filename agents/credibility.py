@@ -180,7 +180,8 @@ def assess(
 
     ``candidate`` is σ̂ with its gain ``gain_new``; ``current`` is the model behind the gain in
     use ``gain_old``. Check 1 (``plausible``) comes first, in the agent. ``halves=False``
-    skips check 4 (the agent's emergency redesign, when the old gain is visibly failing).
+    skips check 4 and checks the margin on σ̂ alone (the agent's emergency redesign, when the
+    old gain is visibly failing and the halves hold too few samples to mean anything).
     """
     rows = stats[order]
     total = rows.sum(axis=0)
@@ -198,7 +199,8 @@ def assess(
     if first is None or second is None:
         return Verdict(False, "a half-window fit is singular", fit, ratio, margin_old=margin_old)
     diff = tuple(float(abs(first[j] - second[j]) / max(abs(candidate[j]), 1e-300)) for j in (1, 2))
-    margins = [closed_loop_margin(s, gain_new, l1, g) for s in (candidate, first, second)]
+    models = (candidate, first, second) if halves else (candidate,)
+    margins = [closed_loop_margin(s, gain_new, l1, g) for s in models]
     m_new = float(min(margins))
     figs = dict(fit=fit, error_ratio=ratio, halves=(diff[0], diff[1]), margin_new=m_new, margin_old=margin_old)
     if fit < cfg.fit_min:

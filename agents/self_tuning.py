@@ -31,27 +31,46 @@ Phases (``phase``):
   slower than ``excite_speed_max`` (a slow ramp is tracked window by window; during a fast one
   the excitation waits, and an open window pauses).
 - ``"estimate"``: excitation on, RLS on (P reset to p0·I, λ to λ0, σ̂ kept as the prior), gate
-  on. When the gate has converged (after at least ``min_estimate_time``), σ̂ is plausible and
-  its LQR stabilizes A(σ̂), F is replaced and the excitation fades out → ``"balance"``. After
-  ``max_estimate_time`` without that, the window closes with the old gain (logged in
-  ``events``). Emergency rule: if |θ2| exceeds ``emergency_theta2`` (0.15 rad) at least
-  ``emergency_min_time`` (0.5 s) into a window — the old gain failing under the excitation — the
-  gain of the running estimate is installed at once (same checks), the window closes and a
-  confirmation window under the new gain opens ``settle_time`` later.
+  on. When the gate has converged (after at least ``min_estimate_time``), σ̂ must be credible
+  on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
+  the model in use on the recent samples, the two half-window fits agree, and the new gain
+  keeps a stability margin on σ̂ and on both half fits). Then F is replaced and the excitation
+  fades out → ``"balance"``. If the halves do not agree yet the window goes on; any other
+  refusal **stops the excitation at once** (from the next sample, no fade), closes the window
+  and keeps the gain in use (the last one that was accepted), and σ̂ goes back to the model
+  behind that gain. After ``max_estimate_time`` without an accepted estimate the window
+  closes with the old gain. Emergency rule: if |θ2| exceeds ``emergency_theta2`` (0.15 rad)
+  at least ``emergency_min_time`` (0.5 s) into a window — the old gain failing under the
+  excitation — the gain of the running estimate is installed at once if credible (the halves
+  need not agree), the window closes and a confirmation window under the new gain opens
+  ``settle_time`` later; if it is not credible the excitation stops at once and the window
+  closes. In every window the kernel latches the excitation off in the very sample in which
+  |θ2| or |θ1| reaches the excitation's hard bound (the excursion grew past what the
+  excitation may cause), and the window closes at the next supervision tick.
 - ``"identify"`` (task ``"hanging"``): the pendulum hangs; an arm PD keeps θ1 near 0 while the
   excitation runs; regressor (21). On convergence the first upright gain is designed from σ̂
   (section 6) → ``"hanging"``: the arm PD holds the pendulum down with the designed gain
-  ready (this agent has no swing-up).
+  ready. This agent has no swing-up: ``enter_balance(gain)`` hands over to the upright
+  balance (after this agent's hanging phase, or after an external swing-up that called
+  ``track`` every sample), bumplessly (its docstring).
+
+Fixed entries (``fixed``, default σ1 and σ6, section 7) and where their values come from
+(``hold``): with ``"first-window"`` (default) the first window of the episode (the hanging
+identification, or the first upright window) estimates all six, and once it converged and
+was accepted the fixed entries are held at *its* estimate, i.e. at values identified on this
+plant, and one more window refines σ2..σ5 with them held; with ``"model"`` they are held at
+``sigma0`` from the start (right when ``sigma0`` was identified on this plant, e.g. handed over
+by a pipeline; wrong when it is the nominal model of a plant that differs, issue 11).
 
 Triggers in ``"balance"``: the measured extension moved by more than ``extension_threshold``
-since the last design; the extension came to rest after a design made while it moved; the normalized model prediction error (EWMA of ‖y − Φᵀσ̂‖² over EWMA of
-‖y‖², time constant 1 s) exceeds ``error_threshold`` while the filtered current carries more
-than ``error_min_power`` A²; optionally every ``retune_period`` s.
+since the last design; the extension came to rest after a design made while it moved; a
+confirmation or refinement window is due; the normalized model prediction error (EWMA of
+‖y − Φᵀσ̂‖² over EWMA of ‖y‖², time constant 1 s) exceeds ``error_threshold`` while the
+filtered current carries more than ``error_min_power`` A²; optionally every ``retune_period`` s.
 
-Plausibility of σ̂ for a redesign: σ1, σ2, σ3 > 0, det = σ1σ2 − σ3²l1²/4 > 0, each of σ1, σ2, σ3
-within a factor ``plausible_ratio`` of the nominal, everything finite. Friction estimates that
-came out negative are clipped to 0 for the design (a negative friction is not physical, and the
-gain depends on them only weakly).
+Friction estimates that came out negative are clipped to 0 for the design (a negative friction
+is not physical, and the gain depends on them only weakly). Configuration: every setting is a
+field of ``agents.self_tuning_config.SelfTuningConfig``, checked when the agent is built.
 
 Non-finite observations: ``nan_policy="raise"`` (default) raises ``InvalidObservationError``;
 ``"hold"`` reuses the last finite sample for the feedback and skips the RLS update for it.
@@ -458,6 +477,8 @@ class SelfTuningLQR(PerEnvAgent):
         self._emergency_done = False
         self._confirm = False
         self._confirm_reason = ""
+        self._retries = 0
+        self._t_retry = -math.inf
         self._designed_moving = False
         self._d_ref = math.nan
         self._t_ref = 0.0
@@ -555,8 +576,8 @@ class SelfTuningLQR(PerEnvAgent):
         th1, th2, d, _ = self._measure(np.asarray(observation, dtype=np.float64).reshape(-1))
         est = self.estimator
         estimator_step(est.fb, est.es, est.io, th1, th2, self.sc[S_REF2], est.xhat)
-        self._d_ref = d if not math.isfinite(self._d_ref) else self._d_ref
-        self._last_d = d
+        if not math.isfinite(self._d_ref):
+            self._d_ref, self._t_ref = d, self.time
         return est.xhat.copy()
 
     def enter_balance(self, gain: ArrayLike, *, sigma: ArrayLike | None = None,
@@ -614,6 +635,8 @@ class SelfTuningLQR(PerEnvAgent):
         self._d_design = d
         self._t_last_design = self.time
         self._pending_start = False
+        self._retries = 0
+        self._confirm = False  # no window opens by itself: the extension trigger (or the caller) opens one
         self._set_phase("balance")
         self.events.append({"t": self.time, "event": "enter balance", "reason": "hand-over",
                             "gain": f.tolist(), "sigma_hat": model.tolist()})
@@ -633,7 +656,7 @@ class SelfTuningLQR(PerEnvAgent):
         too_fast = self._speed > c.excite_speed_max
         if ph == "balance":
             reason, action = None, None
-            if self._confirm and t - self._t_last_design >= c.settle_time:
+            if self._confirm and t - max(self._t_last_design, self._t_retry) >= c.settle_time:
                 self._confirm = False
                 reason, action = self._confirm_reason, "estimate"
             elif abs(d - self._d_design) > c.extension_threshold:
@@ -651,6 +674,7 @@ class SelfTuningLQR(PerEnvAgent):
             if reason is not None:
                 self.events.append({"t": t, "event": "trigger", "reason": reason})
                 if action == "settle":
+                    self._retries = 0  # a new length: the next window excites in full again
                     self._set_phase("settle")
                 else:
                     self._start_estimation(reason)
@@ -741,6 +765,8 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_SEG] = 0.0
         sc[S_STOPPED] = 0.0
         sc[S_ESTIMATE] = 1.0
+        exc = self.config.hanging_excitation if self._hanging else self.config.excitation
+        sc[S_EXC_AMP] = exc.amplitude * self.config.retry_scale ** self._retries
         sc[S_EXC_TARGET] = sc[S_EXC_AMP]
         sc[S_EXC_T] = 0.0
         self._d_est0 = self._d_ref
@@ -757,8 +783,17 @@ class SelfTuningLQR(PerEnvAgent):
         self._d_design = self._d_ref
         self._t_last_design = self.time
         if not success:
-            # a refused estimate is no prior for the next window: back to the model in use
+            # a refused estimate is no prior for the next window: back to the model in use;
+            # retry later with a smaller excitation (the refusal may come from the excitation
+            # toppling the old loop before the estimate was good)
             self.rls.theta[:] = self.sigma_design
+            if self._retries < c.retries:
+                self._retries += 1
+                self._confirm = True
+                self._confirm_reason = f"retry {self._retries} at {c.retry_scale ** self._retries:g} × the excitation"
+                self._t_retry = self.time + c.retry_delay - c.settle_time
+        else:
+            self._retries = 0
         if success and not emergency and not self._held:
             # the first window of this plant that converged and was accepted (an emergency
             # estimate is rushed): hold the fixed entries at its values from now on

@@ -101,6 +101,13 @@ class SelfTuningConfig:
     """Filtered current power below which the prediction-error trigger stays quiet [A²]."""
     retune_period: float | None = None
     """Periodic re-tuning [s], or None."""
+    retries: int = 2
+    """Windows retried after a refused or stopped one (each at ``retry_scale`` × the previous
+    excitation amplitude), before the agent keeps its gain until the next trigger."""
+    retry_scale: float = 0.5
+    """Excitation amplitude factor per retry, in (0, 1]."""
+    retry_delay: float = 1.0
+    """Wait after a refused or stopped window before the retry [s]."""
     start_estimation: bool = False
     """Open an estimation window at the first sample (section 5's experiment)."""
     auto_redesign: bool = True
@@ -149,6 +156,9 @@ class SelfTuningConfig:
         v.integer("gate_every", self.gate_every, lo=1)
         v.integer("gate_window", self.gate_window, lo=2 * self.gate_every)
         v.integer("history_every", self.history_every, lo=1)
+        v.integer("retries", self.retries, lo=0)
+        v.real("retry_scale", self.retry_scale, lo=0.0, hi=1.0, lo_open=True)
+        v.positive("retry_delay", self.retry_delay, "s")
         v.boolean("start_estimation", self.start_estimation)
         v.boolean("auto_redesign", self.auto_redesign)
         if self.min_estimate_time > self.max_estimate_time:

@@ -46,13 +46,16 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "nominal-fixed": {"hold": "model"},
     "all-free": {"fixed": ()},
-    "first-window": {"hold": "first-window", "start_estimation": False},
+    "first-window": {"hold": "first-window"},
+    "tau45": {"tau_f": 0.045},
+    "tau60": {"tau_f": 0.06},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
 what ``make_agent("self-tuning")`` builds; ``nominal-fixed`` holds σ1, σ6 at the nominal values
 all along (the agent before issue 11); ``all-free`` estimates all six in every window;
-``first-window`` estimates all six in the first window and holds σ1, σ6 at that window's values
-afterwards, without an identification window at the start."""
+``first-window`` (today's default, spelled out) estimates all six in the first window and holds
+σ1, σ6 at that window's values afterwards; ``tau45`` and ``tau60`` are the default with a
+slower regressor filter (τf = 0.045 s, the paper's section 6 value, and 0.06 s)."""
 
 TOL = 0.05
 """Relative tolerance of the σ̂ and gain figures."""

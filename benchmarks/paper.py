@@ -124,7 +124,7 @@ def table2() -> dict[str, Any]:
 def table3(sensors: str, taus: tuple[float, ...], steps: int, fixed: tuple[int, ...] = ()) -> dict[float, Any]:
     out = {}
     for tau in taus:
-        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, fixed=fixed, prior=0.5 * T1,
+        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, fixed=fixed, hold="model", prior=0.5 * T1,
                               start_estimation=True, auto_redesign=False, excitation=FULL_EXCITATION)
         rec = rollout(_env(sensors), agent, steps, options={"state": [0.0, 0.0, 0.0, 0.0]})
         true = rec["info"]["sigma"]
@@ -136,7 +136,7 @@ def table3(sensors: str, taus: tuple[float, ...], steps: int, fixed: tuple[int, 
 def eigen_runs(steps: int, tau: float) -> dict[str, Any]:
     out = {}
     for label, fixed in (("all parameters", ()), ("σ1, σ6 fixed", (0, 5))):
-        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, fixed=fixed, prior=0.5 * T1,
+        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, fixed=fixed, hold="model", prior=0.5 * T1,
                               start_estimation=True, auto_redesign=False)
         rec = rollout(_env("realistic"), agent, steps, seed=1, watch_gate=True)
         a, _ = linear_matrices(rec["info"]["sigma"], 0.435, 9.81)
@@ -391,7 +391,8 @@ def main(argv: list[str] | None = None) -> Path:
     if hang is not None:
         L.append("## Section 6 / Table 4: downward identification (task='hanging', realistic sensors)\n")
         a: SelfTuningLQR = hang["agent"]
-        L.append("Arm PD (10 A/rad, 1.5 A s/rad) plus the excitation; regressor (21); σ1, σ6 fixed.\n")
+        L.append("Arm PD (10 A/rad, 1.5 A s/rad) plus the excitation; regressor (21); all six free "
+                 "(the first window of the episode: σ1, σ6 are held at its estimate afterwards).\n")
         L.append(f"| | σ1 | σ2 | σ3 | σ4 | σ5 | σ6 |\n|---|---|---|---|---|---|---|")
         L.append(f"| paper Table 4 | {_fmt(np.array([0.15, 0.028, 0.18, 0.064, 0.01, 0.004]), 3)} |")
         L.append(f"| this code | {_fmt(a.sigma_hat, 4)} |")

@@ -86,7 +86,7 @@ def _balance_env(**kw: object) -> gym.Env:
 def test_refused_emergency_redesign_stops_the_excitation_within_one_sample() -> None:
     env = _balance_env()
     agent = _Refusing(obs_mode="sensors", start_estimation=True, emergency_theta2=1e-4,
-                      emergency_min_time=0.3)
+                      emergency_min_time=0.3, retries=0)
     obs, _ = env.reset(seed=0, options={"state": [0.0, 0.0, 0.01, 0.0]})
     agent.reset()
     exc = []
@@ -105,10 +105,26 @@ def test_refused_emergency_redesign_stops_the_excitation_within_one_sample() -> 
     np.testing.assert_array_equal(agent.gain, agent.nominal_gain)  # the last stabilizing gain stays
 
 
+def test_a_refused_window_is_retried_at_half_the_excitation() -> None:
+    env = _balance_env()
+    agent = _Refusing(obs_mode="sensors", start_estimation=True, emergency_theta2=1e-4,
+                      emergency_min_time=0.3, retries=1)
+    obs, _ = env.reset(seed=0, options={"state": [0.0, 0.0, 0.01, 0.0]})
+    agent.reset()
+    for _ in range(4000):
+        a, _ = agent.predict(obs)
+        obs, _, terminated, _, _ = env.step(a)
+        assert not terminated
+    opened = [e for e in agent.events if e["event"] == "estimate"]
+    assert [e["reason"] for e in opened] == ["start", "retry 1 at 0.5 × the excitation"], agent.events
+    refused = [e["t"] for e in agent.events if e["event"] == "emergency redesign refused"]
+    assert len(refused) == 2 and opened[1]["t"] - refused[0] == pytest.approx(1.0, abs=0.02)
+
+
 def test_refused_converged_redesign_stops_the_excitation_and_keeps_the_gain() -> None:
     env = _balance_env()
     agent = _Refusing(obs_mode="sensors", start_estimation=True, fixed=(), prior=0.9 * T1,
-                      min_estimate_time=0.5, gate_window=200)
+                      min_estimate_time=0.5, gate_window=200, retries=0)
     obs, _ = env.reset(seed=1, options={"state": [0.0, 0.0, 0.0, 0.0]})
     agent.reset()
     exc = []
