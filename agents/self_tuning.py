@@ -794,6 +794,14 @@ class SelfTuningLQR(PerEnvAgent):
                 self._t_retry = self.time + c.retry_delay - c.settle_time
         else:
             self._retries = 0
+        if self._hanging and self.first_gain is None:
+            if success:
+                self.first_gain = self.gain.copy()
+            self._set_phase("hanging")
+        else:
+            self._set_phase("balance")
+        self.events.append({"t": self.time, "event": "redesign" if success else "window closed", "reason": why,
+                            "gain": self.gain.tolist(), "sigma_hat": self.rls.theta.tolist()})
         if success and not emergency and not self._held:
             # the first window of this plant that converged and was accepted (an emergency
             # estimate is rushed): hold the fixed entries at its values from now on
@@ -807,14 +815,6 @@ class SelfTuningLQR(PerEnvAgent):
             # σ1, σ6 converges faster and with less noise than estimating all six)
             self._confirm = True
             self._confirm_reason = f"refine with σ{[i + 1 for i in c.fixed]} held"
-        if self._hanging and self.first_gain is None:
-            if success:
-                self.first_gain = self.gain.copy()
-            self._set_phase("hanging")
-        else:
-            self._set_phase("balance")
-        self.events.append({"t": self.time, "event": "redesign" if success else "window closed", "reason": why,
-                            "gain": self.gain.tolist(), "sigma_hat": self.rls.theta.tolist()})
 
     def plausible(self, sig: NDArray[np.float64]) -> tuple[bool, str]:
         """Whether σ̂ may be designed on at all (``agents.credibility.plausible``), and why not."""
