@@ -37,10 +37,12 @@ class ExcitationConfig:
     """a [A] of (20); the peak of the sum is about 3.7·a."""
     ramp_rate: float = 4.0
     """Fade-in/out and recovery rate of the amplitude [A/s]."""
-    theta2_soft: float = 0.10
+    theta2_soft: float = 0.06
     """|θ2| [rad] from which the amplitude is reduced (θ2 from the upright, or hanging)."""
-    theta2_hard: float = 0.25
-    """|θ2| [rad] at which the excitation is off."""
+    theta2_hard: float = 0.15
+    """|θ2| [rad] at which the excitation is off (latched for the rest of the window by the
+    self-tuning agent). 0.10/0.25 before issue 11: on a heavy extension near full stroke with a
+    weak motor, a pendulum excited to 0.15 rad fell even with the right gain installed."""
     theta1_soft: float = 1.2
     """|θ1| [rad] from which the amplitude is reduced."""
     theta1_hard: float = 2.2

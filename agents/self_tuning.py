@@ -39,7 +39,7 @@ Phases (``phase``):
   refusal **stops the excitation at once** (from the next sample, no fade), closes the window
   and keeps the gain in use (the last one that was accepted), and σ̂ goes back to the model
   behind that gain. After ``max_estimate_time`` without an accepted estimate the window
-  closes with the old gain. Emergency rule: if |θ2| exceeds ``emergency_theta2`` (0.15 rad)
+  closes with the old gain. Emergency rule: if |θ2| exceeds ``emergency_theta2`` (0.10 rad)
   at least ``emergency_min_time`` (0.5 s) into a window — the old gain failing under the
   excitation — the gain of the running estimate is installed at once if credible (the halves
   need not agree), the window closes and a confirmation window under the new gain opens
@@ -96,13 +96,13 @@ from agents import state_estimator as _state_estimator
 from agents import validate
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
 from agents.credibility import N_STAT, Verdict, accumulate, assess, plausible
-from agents.excitation import ExcitationConfig, multisine, supervised_amplitude
+from agents.excitation import multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
 from agents.fixed_lqr import Q_PAPER, R_PAPER, design_gain
 from agents.gate import EigenvalueGate, gate_update
 from agents.lqr import _lqr_kernel
 from agents.rls import RLS, rls_update
-from agents.self_tuning_config import REGRESSORS, SelfTuningConfig
+from agents.self_tuning_config import SelfTuningConfig
 from agents.state_estimator import E_DEV2, E_INIT, StateEstimator, estimator_step, wrap
 from rip_env.errors import InvalidOptionError
 from rip_env.jitcache import source_stamp
@@ -479,6 +479,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._confirm_reason = ""
         self._retries = 0
         self._t_retry = -math.inf
+        self._t_quiet = 0.0
         self._designed_moving = False
         self._d_ref = math.nan
         self._t_ref = 0.0
@@ -654,7 +655,17 @@ class SelfTuningLQR(PerEnvAgent):
             self._speed += 0.2 * (v - self._speed)
         self._d_tick = d
         too_fast = self._speed > c.excite_speed_max
-        if ph == "balance":
+        if abs(self.estimator.xhat[2]) >= c.quiet_theta2:
+            self._t_quiet = t
+        # no window opens until the pendulum has stayed near upright (or hanging) for settle_time:
+        # exciting a loop that is still recovering (e.g. from an emergency redesign) topples it
+        quiet = t - self._t_quiet >= c.settle_time
+        if ph == "balance" and not quiet:
+            if abs(d - self._d_design) > c.extension_threshold:
+                self.events.append({"t": t, "event": "trigger", "reason": f"extension moved {self._d_design:.3f} → {d:.3f} m"})
+                self._retries = 0
+                self._set_phase("settle")
+        elif ph == "balance":
             reason, action = None, None
             if self._confirm and t - max(self._t_last_design, self._t_retry) >= c.settle_time:
                 self._confirm = False
@@ -679,6 +690,8 @@ class SelfTuningLQR(PerEnvAgent):
                 else:
                     self._start_estimation(reason)
         elif ph == "settle":
+            if not quiet:
+                return
             if t - self._t_ref >= c.settle_time or (t - self._t_phase >= c.settle_max and not too_fast):
                 self._start_estimation("extension settled" if t - self._t_ref >= c.settle_time else "settle timeout")
         elif ph in ("estimate", "identify"):
@@ -706,6 +719,8 @@ class SelfTuningLQR(PerEnvAgent):
                 self._emergency_done = True
                 ok, why = self._redesign_from_window(emergency=True)
                 if ok:
+                    # the pendulum is far out: no fade, the excitation is off from the next sample
+                    self._stop_excitation()
                     self._end_estimation(True, f"emergency at |θ2| = {abs(self.estimator.xhat[2]):.3f} rad: {why}",
                                          emergency=True)
                     self._confirm = True
@@ -721,7 +736,8 @@ class SelfTuningLQR(PerEnvAgent):
                     self._end_estimation(True, "gate converged, " + why)
                     return
                 if why.startswith(_NOT_YET):
-                    if not self.events or self.events[-1].get("reason") != why:
+                    if not self._not_yet_logged:
+                        self._not_yet_logged = True
                         self.events.append({"t": t, "event": "not yet credible", "reason": why})
                 else:
                     self._stop_excitation()
@@ -771,6 +787,7 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_EXC_T] = 0.0
         self._d_est0 = self._d_ref
         self._emergency_done = False
+        self._not_yet_logged = False
         self._set_phase("identify" if self._hanging and self.first_gain is None else "estimate")
         self.events.append({"t": self.time, "event": "estimate", "reason": reason})
 

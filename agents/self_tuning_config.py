@@ -85,8 +85,10 @@ class SelfTuningConfig:
     """Extension at which ``sigma0`` holds [m] (checked against the plant's stroke)."""
     excite_speed_max: float = 0.1
     """No window opens or stays open while the extension moves faster than this [m/s]."""
-    emergency_theta2: float = 0.15
+    emergency_theta2: float = 0.10
     """|θ2| [rad] in a window from which the running estimate's gain is installed at once."""
+    quiet_theta2: float = 0.05
+    """No window opens before |θ2| has stayed below this [rad] for ``settle_time``."""
     emergency_min_time: float = 0.5
     """Earliest time in a window for the emergency rule [s]."""
     settle_band: float = 2e-3
@@ -142,7 +144,7 @@ class SelfTuningConfig:
             )
         object.__setattr__(self, "fixed", tuple(sorted(fixed)))
         for name in ("tau_f", "tau_v", "tau_s", "p0", "min_estimate_time", "max_estimate_time",
-                     "extension_threshold", "excite_speed_max", "emergency_theta2", "settle_band",
+                     "extension_threshold", "excite_speed_max", "emergency_theta2", "quiet_theta2", "settle_band",
                      "settle_time", "settle_max"):
             v.positive(name, getattr(self, name))
         for name in ("emergency_min_time", "error_min_power", "nominal_extension"):
