@@ -95,7 +95,10 @@ def test_excitation_supervision() -> None:
 def test_closed_loop_estimate_converges_and_redesigns() -> None:
     # ideal sensors, prior at half of Table 1: the first window must find σ and redesign
     env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", sensors="ideal", max_episode_steps=10**6)
-    agent = SelfTuningLQR(obs_mode="sensors", tau_f=0.01, fixed=(), prior=0.5 * T1, start_estimation=True)
+    # the excitation bounds and emergency threshold from before issue 11 (0.10/0.25, 0.15 rad): this
+    # test is about the estimate's convergence, which the tighter default bounds slow down
+    agent = SelfTuningLQR(obs_mode="sensors", tau_f=0.01, fixed=(), prior=0.5 * T1, start_estimation=True,
+                          excitation=ExcitationConfig(theta2_soft=0.10, theta2_hard=0.25), emergency_theta2=0.15)
     up, info = _run(env, agent, 8000, options={"state": [0.0, 0.0, 0.02, 0.0]})
     assert up
     redesigns = [e for e in agent.events if e["event"] == "redesign"]

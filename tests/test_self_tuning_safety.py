@@ -9,6 +9,7 @@ import pytest
 
 import rip_env  # noqa: F401  (registers the env)
 from agents.credibility import N_STAT, CredibilityConfig, accumulate, assess, closed_loop_margin
+from agents.excitation import ExcitationConfig
 from agents.fixed_lqr import design_gain
 from agents.self_tuning import S_EXC, S_STOPPED, SelfTuningLQR
 from agents.self_tuning_config import SelfTuningConfig
@@ -165,7 +166,11 @@ def test_first_window_holds_the_fixed_entries_at_this_plants_estimate() -> None:
     plant = PlantParams().replace(arm_inertia=PlantParams().arm_inertia * 1.2)
     true = np.array(rip_env.params.sigma(plant, 0.0))
     env = _balance_env(params=plant)
-    agent = SelfTuningLQR(obs_mode="sensors", start_estimation=True, tau_f=0.01)
+    # the paper's full excitation (bounds widened, as benchmarks/paper.py's Table 3 at d = 0):
+    # this test is about where the held values come from, not about the excitation's bounds
+    wide = ExcitationConfig(theta2_soft=0.35, theta2_hard=0.45, theta1_soft=2.5, theta1_hard=3.0)
+    agent = SelfTuningLQR(obs_mode="sensors", start_estimation=True, tau_f=0.01, excitation=wide,
+                          emergency_theta2=0.3)
     assert agent.rls.free.tolist() == [0, 1, 2, 3, 4, 5]
     obs, _ = env.reset(seed=3, options={"state": [0.0, 0.0, 0.0, 0.0]})
     agent.reset()
