@@ -932,6 +932,12 @@ _HIST_KEYS = ("t", "phase", "sigma_hat", "eig", "gain", "u", "excitation", "thet
               "extension", "error_ratio", "forgetting", "trace")
 
 
-def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> SelfTuningLQR:
-    """Registry factory (``agents.registry``)."""
+def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> PerEnvAgent:
+    """Registry factory (``agents.registry``): ``task="swingup"`` gives the commissioning
+    pipeline (``agents.pipeline``: hanging identification, swing-up, catch, this agent)."""
+    if kwargs.get("task") == "swingup":
+        from agents.pipeline import CommissioningPipeline
+
+        kwargs.pop("task")
+        return CommissioningPipeline(obs_mode=obs_mode, control_dt=control_dt, params=params, **kwargs)
     return SelfTuningLQR(obs_mode=obs_mode, control_dt=control_dt, params=params, **kwargs)
