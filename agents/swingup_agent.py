@@ -32,6 +32,7 @@ from agents.balance_stage import BalanceConfig, BalanceStage
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
 from agents.fixed_lqr import design_gain
 from agents.state_estimator import StateEstimator
+from agents.supervisor import PhaseGraph
 from agents.swingup import EV_NONE, EVENT_NAMES, SwingUpConfig, SwingUpStage, model_coefficients
 from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams, sigma
@@ -44,38 +45,8 @@ TRANSITIONS: dict[tuple[str, str], str] = {
 }
 """(phase, event) → next phase; the table of ``docs/agents.md``."""
 START = "swing_up"
-
-
-def check_table(
-    table: dict[tuple[str, str], str], raised: dict[str, tuple[str, ...]], start: str
-) -> None:
-    """Check a phase table: every phase and target is a stage, every event can be raised by
-    its stage (``raised``: stage → event names), and every stage is reachable from ``start``.
-
-    Raises ``InvalidOptionError`` naming the offending row or stage.
-    """
-    if start not in raised:
-        raise InvalidOptionError(f"start phase: expected one of {sorted(raised)}, found {start!r}")
-    for (phase, event), target in table.items():
-        if phase not in raised or target not in raised:
-            raise InvalidOptionError(
-                f"transition {phase!r} --{event}--> {target!r}: expected stages among {sorted(raised)}"
-            )
-        if event not in raised[phase]:
-            raise InvalidOptionError(
-                f"transition {phase!r} --{event}--> {target!r}: expected an event of {phase!r} "
-                f"({list(raised[phase])}), found {event!r}"
-            )
-    seen, todo = {start}, [start]
-    while todo:
-        p = todo.pop()
-        for (phase, _), target in table.items():
-            if phase == p and target not in seen:
-                seen.add(target)
-                todo.append(target)
-    missing = sorted(set(raised) - seen)
-    if missing:
-        raise InvalidOptionError(f"phase table: expected every stage reachable from {start!r}, found {missing} not")
+GRAPH = PhaseGraph(START, {"swing_up": ("in_catch_region",), "balance": ("missed",)}, TRANSITIONS)
+"""The phase graph, checked when the module is imported (``agents.supervisor``)."""
 
 
 class SwingUpFixedLQR(PerEnvAgent):
@@ -168,11 +139,9 @@ class SwingUpFixedLQR(PerEnvAgent):
             f = np.asarray(gain, dtype=np.float64)
         self.balance = BalanceStage(f, i_max, balance)
         self._stages: dict[str, Any] = {"swing_up": self.swing, "balance": self.balance}
-        check_table(
-            TRANSITIONS,
-            {name: tuple(EVENT_NAMES[e] for e in st.events) for name, st in self._stages.items()},
-            START,
-        )
+        declared = {name: tuple(EVENT_NAMES[e] for e in st.events) for name, st in self._stages.items()}
+        if declared != dict(GRAPH.events):
+            raise InvalidOptionError(f"stages: expected the events of the phase graph {dict(GRAPH.events)}, found {declared}")
         # (phase, event code) → next phase, for the per-sample lookup.
         self._next = {(p, code): t for (p, e), t in TRANSITIONS.items()
                       for code, name in EVENT_NAMES.items() if name == e}

@@ -130,3 +130,9 @@ def test_identification_without_a_credible_estimate_repeats():
     assert agent.stage == "identify" and agent.identified is None
     assert agent.tuner.phase == "identify"
     assert agent.events[-1][2] == "not_identified"
+
+
+def test_graph_matches_the_docs():
+    from tests.docs_tables import phase_table
+
+    assert phase_table("Commissioning pipeline (`agents/pipeline.py`)") == dict(GRAPH.transitions)

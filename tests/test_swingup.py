@@ -21,7 +21,8 @@ from agents.swingup import (
     EV_IN_CATCH_REGION, EV_NONE, N_STATE, S_EVENT, SwingUpConfig, SwingUpStage,
     model_coefficients, swingup_law, swingup_step,
 )
-from agents.swingup_agent import PHASES, TRANSITIONS, SwingUpFixedLQR, check_table
+from agents.supervisor import PhaseGraph
+from agents.swingup_agent import PHASES, TRANSITIONS, SwingUpFixedLQR
 from rip_env.core import sigma_values
 from rip_env.dynamics import coefficients
 from rip_env.errors import InvalidOptionError, InvalidParameterError
@@ -274,14 +275,14 @@ def test_agent_catches_inside_the_region_and_falls_back_after_a_miss() -> None:
 
 def test_phase_table_is_checked() -> None:
     raised = {"swing_up": ("in_catch_region",), "balance": ("missed",)}
-    check_table(TRANSITIONS, raised, "swing_up")
+    PhaseGraph("swing_up", raised, TRANSITIONS)
     assert set(PHASES) == {p for p, _ in TRANSITIONS}
-    with pytest.raises(InvalidOptionError, match=r"expected an event of 'balance'"):
-        check_table({**TRANSITIONS, ("balance", "in_catch_region"): "swing_up"}, raised, "swing_up")
-    with pytest.raises(InvalidOptionError, match=r"expected stages among"):
-        check_table({("swing_up", "in_catch_region"): "hold"}, raised, "swing_up")
-    with pytest.raises(InvalidOptionError, match=r"reachable from 'swing_up', found \['balance'\]"):
-        check_table({("balance", "missed"): "swing_up"}, raised, "swing_up")
+    with pytest.raises(InvalidOptionError, match=r"stage 'balance' raises only"):
+        PhaseGraph("swing_up", raised, {**TRANSITIONS, ("balance", "in_catch_region"): "swing_up"})
+    with pytest.raises(InvalidOptionError, match=r"expected one of"):
+        PhaseGraph("swing_up", raised, {("swing_up", "in_catch_region"): "hold"})
+    with pytest.raises(InvalidOptionError, match=r"\['balance'\] cannot be reached from 'swing_up'"):
+        PhaseGraph("swing_up", raised, {("balance", "missed"): "swing_up"})
 
 
 @pytest.mark.parametrize("task", ["swingup", "hanging"])
@@ -419,9 +420,6 @@ def test_stage_contract(which: str) -> None:
 
 
 def test_phase_table_matches_the_docs() -> None:
-    import re
-    from pathlib import Path
+    from tests.docs_tables import phase_table
 
-    text = (Path(__file__).resolve().parents[1] / "docs" / "agents.md").read_text(encoding="utf-8")
-    rows = re.findall(r"^\| `(\w+)` \| `(\w+)` \| `(\w+)` \|$", text, flags=re.M)
-    assert {(p, e): t for p, e, t in rows} == TRANSITIONS
+    assert phase_table("Swing-up and catch") == TRANSITIONS
