@@ -31,6 +31,10 @@ from typing import Any
 
 from rip_env.hardware.errors import HardwareError
 
+WARM_UP_SECONDS = 12.0
+"""Simulated time [s] the pipeline runs before the device is enabled: long enough on the nominal
+plant to pass through identification, swing-up, catch and an upright window."""
+
 
 @dataclass
 class CommissionResult:
@@ -85,7 +89,9 @@ def commission(
 
     agent: Any = make_agent("self-tuning", task="swingup", obs_mode="sensors", control_dt=control_dt,
                             **(agent_kwargs or {}))
-    warm_up(agent, "sensors", "swingup", control_dt)
+    # Every stage compiles its kernels (and the redesign its LQR) on first use: run the whole
+    # path once on the simulated env, so that no compilation stalls the device's watchdog.
+    warm_up(agent, "sensors", "swingup", control_dt, steps=int(round(WARM_UP_SECONDS / control_dt)))
     steps_max = int(math.ceil(seconds / control_dt)) + 1000
     env = gym.make(
         rip_env.ENV_ID, backend="hardware", port=port, obs_mode="sensors", task="swingup",
