@@ -87,8 +87,10 @@ def commission(
     from agents.registry import make_agent
     from agents.rig import Rig
 
-    agent: Any = make_agent("self-tuning", task="swingup", obs_mode="sensors", control_dt=control_dt,
-                            **(agent_kwargs or {}))
+    from agents.pipeline import PipelineConfig
+
+    kw = {"pipeline": PipelineConfig(upright_window=True), **(agent_kwargs or {})}
+    agent: Any = make_agent("self-tuning", task="swingup", obs_mode="sensors", control_dt=control_dt, **kw)
     # Every stage compiles its kernels (and the redesign its LQR) on first use: run the whole
     # path once on the simulated env, so that no compilation stalls the device's watchdog.
     warm_up(agent, "sensors", "swingup", control_dt, steps=int(round(WARM_UP_SECONDS / control_dt)))
@@ -96,6 +98,7 @@ def commission(
     env = gym.make(
         rip_env.ENV_ID, backend="hardware", port=port, obs_mode="sensors", task="swingup",
         control_dt=control_dt, place=place, log_path=log_path, max_episode_steps=steps_max,
+        episode_seconds=None,  # the run lasts until commissioned or `seconds`, not 20 s
         **(backend_kwargs or {}),
     )
     backend: Any = env.unwrapped.backend

@@ -226,6 +226,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``python -m agents.deploy``; exit status 0 unless a device fault ended the run."""
     ap = argparse.ArgumentParser(prog="python -m agents.deploy", description=__doc__.split("\n\n")[0])
     ap.add_argument("--agent", required=True, help="agent name (agents.registry.AGENTS)")
+    ap.add_argument("--params", default=None, metavar="RIG.json",
+                    help="rig file from python -m agents.commission: the agent's model of this rig")
     ap.add_argument("--port", required=True, help="serial_for_url URL: /dev/ttyACM0, /dev/pts/N, socket://127.0.0.1:PORT")
     ap.add_argument("--seconds", type=float, default=30.0, help="how long to run [s] (default 30)")
     ap.add_argument("--obs-mode", default="sensors", choices=("sensors", "state"))
@@ -243,6 +245,15 @@ def main(argv: list[str] | None = None) -> int:
                          "(default: the bridge's SPIN_DEFAULT, 200; 0 sleeps throughout)")
     ap.add_argument("--json", default=None, help="also write the report as JSON to this path")
     a = ap.parse_args(argv)
+    agent_kwargs: dict[str, Any] = {}
+    if a.params is not None:
+        from agents.rig import RigFileError, load_rig
+
+        try:
+            load_rig(a.params)
+        except RigFileError as e:
+            ap.error(f"--params: {e}")
+        agent_kwargs["rig_file"] = a.params
     if a.realtime:
         from rip_env.hardware.realtime import request_realtime
 
@@ -254,8 +265,8 @@ def main(argv: list[str] | None = None) -> int:
         backend_kwargs["timeout"] = a.timeout
     report = deploy(
         a.agent, a.port, a.seconds, obs_mode=a.obs_mode, task=a.task, control_dt=a.control_dt,
-        place=a.place, log_path=None if a.log == "none" else a.log, backend_kwargs=backend_kwargs,
-        spin=None if a.spin_us is None else a.spin_us * 1e-6,
+        place=a.place, log_path=None if a.log == "none" else a.log, agent_kwargs=agent_kwargs,
+        backend_kwargs=backend_kwargs, spin=None if a.spin_us is None else a.spin_us * 1e-6,
     )
     print(format_report(report), flush=True)
     if a.json:

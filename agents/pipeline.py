@@ -146,8 +146,10 @@ class CommissioningPipeline(PerEnvAgent):
         self._k = 0
         self._t_enter = 0.0
         self._t_catch: float | None = None
-        self._window_opened = False
+        self._window_requested = False
         self._window_events = 0
+        self._events_seen = 0
+        self._t_window = 0.0
         self.commissioned = False
         self.durations: dict[str, float] = {}
 
@@ -248,21 +250,20 @@ class CommissioningPipeline(PerEnvAgent):
     def _commissioning_window(self) -> None:
         tuner = self.tuner
         t = self.time
-        if not self._window_opened:
+        if not self._window_requested:
             if tuner.phase == "balance" and t - self._t_enter >= self.config.upright_delay:
-                self._window_opened = True
+                self._window_requested = True
                 self._window_events = len(tuner.events)
                 self._t_window = t
-                tuner._start_estimation("commissioning: upright window")
-            elif tuner.phase != "balance":
-                # the self-tuning agent opened a window of its own (an extension change)
-                self._window_opened = True
-                self._window_events = len(tuner.events) - 1
-                self._t_window = t
+                tuner.request_window("commissioning: upright window")
             return
-        if tuner.phase == "balance":
-            self.commissioned = True
-            self.durations["upright_window"] = t - self._t_window
+        n = len(tuner.events)
+        if n != self._events_seen:
+            self._events_seen = n
+            closed = any(e["event"] in ("redesign", "window closed") for e in tuner.events[self._window_events:])
+            if closed:
+                self.commissioned = True
+                self.durations["upright_window"] = t - self._t_window
 
     # ------------------------------------------------------------------ results
     def summary(self) -> dict[str, Any]:

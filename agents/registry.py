@@ -18,6 +18,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import math
+import os
 from typing import Any
 
 from agents.base import Agent
@@ -74,6 +75,7 @@ def make_agent(
     control_dt: float | None = None,
     params: PlantParams | None = None,
     task: str | None = None,
+    rig_file: str | os.PathLike[str] | None = None,
     **kwargs: Any,
 ) -> Agent:
     """Build the agent called ``name`` (one of ``AGENTS``).
@@ -85,6 +87,10 @@ def make_agent(
     ``AgentEnvMismatchError`` names both. Without ``env``: ``obs_mode="sensors"``,
     ``control_dt=1e-3``, ``params=PlantParams()``, as before. ``task`` (the env's or the one
     passed) goes to factories that declare a ``task`` parameter.
+
+    ``rig_file``: a rig file written by ``python -m agents.commission`` (``agents.rig``); the
+    parameters it identified replace the nominal ones (``params`` and the env's), so the agent
+    is designed from *this* rig. A bad file raises ``agents.rig.RigFileError`` naming the field.
     """
     if name not in AGENTS:
         raise InvalidOptionError(f"agent: expected one of {sorted(AGENTS)}, found {name!r}")
@@ -105,6 +111,12 @@ def make_agent(
             "params": PlantParams() if params is None else params,
             "task": task,
         }
+    if rig_file is not None:
+        if params is not None:
+            raise InvalidOptionError("params, rig_file: expected at most one model of the plant, found both")
+        from agents.rig import load_rig
+
+        settings["params"] = load_rig(rig_file).params()
     module, attr = AGENTS[name].split(":")
     factory = getattr(importlib.import_module(module), attr)
     call = {k: settings[k] for k in ("obs_mode", "control_dt", "params")}

@@ -90,8 +90,9 @@ class Rig:
 
     def params(self) -> PlantParams:
         """Physical parameters whose σ at ``extension`` equals ``sigma``: ``params_from_sigma``
-        on the base's masses and kτ (the base link's mass raised where the identified σ2, σ3
-        need it); σ's dependence on d is the base's extension (its mass and CoM)."""
+        on the base's masses and kτ (the base link's mass raised, and where that is not enough
+        the extension's mass lowered, where the identified σ2, σ3 need it); σ's dependence on d
+        is then the base's extension's, which one identified length cannot give."""
         base = self.base_params()
         s0 = np.asarray(self.sigma) - (sigma(base, self.extension) - sigma(base, 0.0))
         try:
@@ -101,14 +102,18 @@ class Rig:
         # σ2(d) and σ3(d) depend on the base link only through J2 and r = mb·ab, so its mass is
         # free: a heavier base link with its CoM closer to the pivot carries the same r with less
         # inertia, which makes a measured (σ2, σ3) pair reachable that the nominal mass is not.
-        kt, me, ae, ie = base.torque_constant, base.extension_mass, base.extension_com, base.extension_inertia
-        r_base = s0[2] * kt - me * ae
-        room = s0[1] * kt - ie - me * ae**2
-        if r_base > 0 and room > 0:
-            try:
-                return params_from_sigma(s0, base=base.replace(base_mass=max(base.base_mass, 1.05 * r_base**2 / room)))
-            except InvalidParameterError:
-                pass
+        # Where even that fails (σ3 below what the nominal extension alone gives), the
+        # extension's d-dependence, which σ̂ at one length cannot give anyway, is the part to
+        # give up: its mass is scaled down until the base link's share of r is positive again.
+        for b in (base, _lighter_extension(base, s0)):
+            kt, me, ae, ie = b.torque_constant, b.extension_mass, b.extension_com, b.extension_inertia
+            r_base = s0[2] * kt - me * ae
+            room = s0[1] * kt - ie - me * ae**2
+            if r_base > 0 and room > 0:
+                try:
+                    return params_from_sigma(s0, base=b.replace(base_mass=max(b.base_mass, 1.05 * r_base**2 / room)))
+                except InvalidParameterError:
+                    pass
         raise RigFileError(f"rig file: sigma: {first}") from None
 
     def sigma_array(self) -> NDArray[np.float64]:
@@ -127,6 +132,17 @@ class Rig:
             json.dump(self.to_json(), f, indent=2)
             f.write("\n")
         os.replace(tmp, path)
+
+
+def _lighter_extension(base: PlantParams, s0: NDArray[np.float64]) -> PlantParams:
+    """``base`` with the extension's mass and inertia scaled so that it carries half of the
+    measured r = σ3·kτ and at most half of J2 = σ2·kτ (unchanged where it already does)."""
+    kt, me, ae = base.torque_constant, base.extension_mass, base.extension_com
+    j_ext = base.extension_inertia + me * ae**2
+    f = min(1.0, 0.5 * s0[2] * kt / (me * ae), 0.5 * s0[1] * kt / j_ext)
+    if not f > 0:
+        return base
+    return base.replace(extension_mass=me * f, extension_inertia=base.extension_inertia * f)
 
 
 _FIELDS = {f.name for f in fields(Rig)}

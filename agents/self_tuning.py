@@ -581,6 +581,13 @@ class SelfTuningLQR(PerEnvAgent):
             self._d_ref, self._t_ref = d, self.time
         return est.xhat.copy()
 
+    def request_window(self, reason: str) -> None:
+        """Open an estimation window as soon as the rules allow (in ``balance``, the pendulum
+        quiet and ``settle_time`` after the last design), e.g. the commissioning's upright
+        window; ``reason`` goes to ``events``."""
+        self._confirm = True
+        self._confirm_reason = reason
+
     def enter_balance(self, gain: ArrayLike, *, sigma: ArrayLike | None = None,
                       extension: float | None = None) -> None:
         """Bumpless switch into the upright balance phase with feedback gain ``gain`` (4,).
@@ -949,12 +956,13 @@ _HIST_KEYS = ("t", "phase", "sigma_hat", "eig", "gain", "u", "excitation", "thet
               "extension", "error_ratio", "forgetting", "trace")
 
 
-def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> PerEnvAgent:
+def make(
+    *, obs_mode: str, control_dt: float, params: PlantParams, task: str = "balance", **kwargs: Any
+) -> PerEnvAgent:
     """Registry factory (``agents.registry``): ``task="swingup"`` gives the commissioning
     pipeline (``agents.pipeline``: hanging identification, swing-up, catch, this agent)."""
-    if kwargs.get("task") == "swingup":
+    if task == "swingup":
         from agents.pipeline import CommissioningPipeline
 
-        kwargs.pop("task")
         return CommissioningPipeline(obs_mode=obs_mode, control_dt=control_dt, params=params, **kwargs)
-    return SelfTuningLQR(obs_mode=obs_mode, control_dt=control_dt, params=params, **kwargs)
+    return SelfTuningLQR(obs_mode=obs_mode, control_dt=control_dt, params=params, task=task, **kwargs)

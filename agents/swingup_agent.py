@@ -205,6 +205,8 @@ class SwingUpFixedLQR(PerEnvAgent):
         return u
 
 
-def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> SwingUpFixedLQR:
+def make(
+    *, obs_mode: str, control_dt: float, params: PlantParams, task: str = "swingup", **kwargs: Any
+) -> SwingUpFixedLQR:
     """Registry factory (``agents.registry``)."""
-    return SwingUpFixedLQR(obs_mode=obs_mode, control_dt=control_dt, params=params, **kwargs)
+    return SwingUpFixedLQR(obs_mode=obs_mode, control_dt=control_dt, params=params, task=task, **kwargs)

@@ -26,6 +26,8 @@ def _good(**changes):
         (0.3, [1.2, 1.05, 1.1, 2.0, 1.0, 0.5]),
         # σ2 down while σ3 goes up: out of reach of the nominal base-link mass
         (0.0, [1.2, 0.9, 1.1, 2.0, 1.0, 0.5]),
+        # σ3 below what the nominal extension alone gives (a strong motor, a light pendulum)
+        (0.0, [0.75, 0.4, 0.7, 4.0, 1.4, 1.5]),
     ],
 )
 def test_round_trip_and_params(tmp_path, d, scale):

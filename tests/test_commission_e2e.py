@@ -1,0 +1,62 @@
+"""End to end on the emulator: a rig that differs from the nominal one is commissioned from
+hanging (identification, swing-up, catch, one upright window), the rig file is written, and the
+self-tuning agent then balances on that file's model (issue 11's acceptance, short version)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.commission import main as commission_main
+from agents.deploy import main as deploy_main
+from agents.rig import load_rig
+from rip_env.hardware.faults import emulator_process
+from rip_env.params import PlantParams, sigma
+
+pytestmark = pytest.mark.slow
+
+# pendulum +30 %, kτ −20 %, arm friction ×1.8
+_P = PlantParams()
+PLANT = {
+    "base_mass": _P.base_mass * 1.3, "extension_mass": _P.extension_mass * 1.3,
+    "base_inertia": _P.base_inertia * 1.3, "extension_inertia": _P.extension_inertia * 1.3,
+    "torque_constant": _P.torque_constant * 0.8, "arm_viscous": _P.arm_viscous * 1.8,
+    "arm_coulomb": _P.arm_coulomb * 1.8,
+}
+
+
+def test_commission_then_deploy_on_a_non_nominal_emulated_rig(tmp_path: Path) -> None:
+    plant = tmp_path / "plant.json"
+    plant.write_text(json.dumps(PLANT))
+    rig_file = tmp_path / "rig.json"
+    # a 500 ms watchdog: a loaded CI machine stalls for more than the 20 ms default
+    with emulator_process("--tcp", "0", "--test-commands", "--watchdog-ms", "500", "--seed", "1",
+                          "--plant", str(plant)) as emu:
+        rc = commission_main(["--port", emu.url, "--place", "emulator", "--out", str(rig_file),
+                              "--seconds", "120", "--timeout", "1", "--log", "none"])
+        assert rc == 0
+        rig = load_rig(rig_file)
+        true0 = sigma(PlantParams().replace(**PLANT), 0.0)
+        err = np.abs(np.asarray(rig.sigma_hanging) - true0) / true0
+        assert np.all(err[:3] < 0.1), err
+        assert rig.device["device_id"].startswith("rip-emulator")
+        assert set(rig.durations) >= {"identify", "swing_up", "total"}
+        report = tmp_path / "deploy.json"
+        rc = deploy_main(["--agent", "self-tuning", "--params", str(rig_file), "--port", emu.url,
+                          "--place", "emulator", "--seconds", "5", "--timeout", "1", "--log", "none",
+                          "--json", str(report)])
+        assert rc == 0
+        r = json.loads(report.read_text())
+        assert r["ended_by"] == "time" and r["max_abs_theta2"] < 0.3
+
+
+def test_bad_rig_file_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "rig.json"
+    bad.write_text(json.dumps({"format": "rip-env rig", "version": 1, "sigma": [1, 2]}))
+    with pytest.raises(SystemExit) as e:
+        deploy_main(["--agent", "self-tuning", "--params", str(bad), "--port", "socket://127.0.0.1:9"])
+    assert e.value.code == 2
+    assert "sigma" in capsys.readouterr().err
