@@ -23,8 +23,11 @@ Every result is verified before it is returned: X finite, symmetric, the relativ
 residual small, and the closed loop A − BF strictly stable. Nothing returns a silently wrong
 gain; failures raise the exceptions of this module.
 
-Sampled-data design: ``zoh`` discretizes (A, B) with a zero-order hold; ``dlqr`` solves the
-discrete Riccati equation by the ordered QZ decomposition of the symplectic pencil;
+Sampled-data design: ``zoh`` discretizes (A, B) with a zero-order hold (``zoh_kernel``: the
+same, compiled, for the redesigns); ``dlqr`` solves the discrete Riccati equation by the ordered
+QZ decomposition of the symplectic pencil (``dare(method="qz")``), or by the eigenvector method
+on the symplectic matrix (``method="eigen"``, compiled ``_dare_eigen``: the discrete counterpart
+of the paper's method, used by the Kalman observer's redesigns in ``agents.observer``);
 ``sampled_lqr`` designs the digital controller that minimizes the *continuous* cost over a
 ZOH input (the weights are integrated over one period, Van Loan's method), so that its gain
 tends to the continuous one as the period goes to zero.
@@ -50,6 +53,8 @@ __all__ = [
     "care",
     "lqr",
     "zoh",
+    "zoh_kernel",
+    "expm_kernel",
     "dare",
     "dlqr",
     "sampled_lqr",
@@ -400,6 +405,63 @@ def zoh(a: ArrayLike, b: ArrayLike, dt: float) -> tuple[NDArray[np.float64], NDA
     return e[:n, :n], e[:n, n:]
 
 
+@numba.njit(cache=True, nogil=True)
+def expm_kernel(m: NDArray[np.float64], out: NDArray[np.float64]) -> None:
+    """Matrix exponential e^M of a small square matrix into ``out`` (compiled).
+
+    Scaling and squaring with a degree-16 Taylor polynomial: M is scaled by 2^-s until its
+    1-norm is at most 1/2, where the truncation error (≤ 0.5^17/17!) is below the rounding of
+    double precision; the result is squared s times. Sampled plant models have ‖A T‖ ≪ 1, so
+    s = 0 and 17 matrix products (4 × 4 or 6 × 6) suffice.
+    """
+    n = m.shape[0]
+    norm = 0.0
+    for j in range(n):
+        col = 0.0
+        for i in range(n):
+            col += abs(m[i, j])
+        norm = max(norm, col)
+    s = 0
+    while norm > 0.5 and s < 60:
+        norm *= 0.5
+        s += 1
+    a = m * (0.5**s)
+    term = np.eye(n)
+    acc = np.eye(n)
+    for k in range(1, 17):
+        term = term @ a / k
+        acc += term
+    for _ in range(s):
+        acc = acc @ acc
+    out[:, :] = acc
+
+
+@numba.njit(cache=True, nogil=True)
+def zoh_kernel(
+    a: NDArray[np.float64], b: NDArray[np.float64], dt: float,
+    ad_out: NDArray[np.float64], bd_out: NDArray[np.float64],
+) -> None:
+    """Compiled ``zoh``: Ad (n, n) = e^{A T}, Bd (n, m) = ∫₀ᵀ e^{A s} ds B, T = ``dt`` [s].
+
+    The exponential of the augmented matrix [[A, B], [0, 0]]·T (``expm_kernel``).
+    """
+    n = a.shape[0]
+    nm = n + b.shape[1]
+    blk = np.zeros((nm, nm))
+    for i in range(n):
+        for j in range(n):
+            blk[i, j] = a[i, j] * dt
+        for j in range(b.shape[1]):
+            blk[i, n + j] = b[i, j] * dt
+    e = np.empty((nm, nm))
+    expm_kernel(blk, e)
+    for i in range(n):
+        for j in range(n):
+            ad_out[i, j] = e[i, j]
+        for j in range(b.shape[1]):
+            bd_out[i, j] = e[i, n + j]
+
+
 def sampled_weights(
     a: ArrayLike, b: ArrayLike, q: ArrayLike, r: ArrayLike, dt: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
@@ -427,20 +489,93 @@ def sampled_weights(
     return phi[:n, :n], phi[:n, n:], wz[:n, :n], wz[n:, n:], wz[:n, n:]
 
 
+@numba.njit(cache=True, nogil=True)
+def _dare_eigen(
+    a: NDArray[np.float64], g: NDArray[np.float64], q: NDArray[np.float64], x_out: NDArray[np.float64]
+) -> tuple[int, float, float]:
+    """Eigenvector method for the discrete Riccati equation (Laub, 1979).
+
+    X = AᵀXA − AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q with G = B R⁻¹ Bᵀ. The symplectic matrix
+
+        Z = [[A + G A⁻ᵀ Q, −G A⁻ᵀ],
+             [−A⁻ᵀ Q,        A⁻ᵀ ]]
+
+    has its eigenvalues in pairs (z, 1/z); if [U1; U2] are the n eigenvectors with |z| < 1,
+    X = U2 U1⁻¹. A must be invertible (a sampled A = e^{A T} always is). Writes X into
+    ``x_out``; returns (status, cond(U1), max |Im X| / max |X|) with the status codes of
+    ``_care_eigen`` (1 also for a singular A, or an eigenvalue within 1e-9 of the unit circle).
+    """
+    n = a.shape[0]
+    if not abs(np.linalg.det(a)) > 1e-300:
+        return 1, math.inf, 0.0
+    ait = np.linalg.inv(a).T
+    gait = g @ ait
+    top_left = a + gait @ q
+    bottom_left = -(ait @ q)
+    z = np.empty((2 * n, 2 * n), dtype=np.complex128)
+    for i in range(n):
+        for j in range(n):
+            z[i, j] = top_left[i, j]
+            z[i, n + j] = -gait[i, j]
+            z[n + i, j] = bottom_left[i, j]
+            z[n + i, n + j] = ait[i, j]
+    w, v = np.linalg.eig(z)
+    u1 = np.empty((n, n), dtype=np.complex128)
+    u2 = np.empty((n, n), dtype=np.complex128)
+    k = 0
+    for j in range(2 * n):
+        mag = abs(w[j])
+        if abs(mag - 1.0) <= 1e-9:
+            return 1, math.inf, 0.0
+        if mag < 1.0:
+            if k == n:
+                return 1, math.inf, 0.0
+            for i in range(n):
+                u1[i, k] = v[i, j]
+                u2[i, k] = v[n + i, j]
+            k += 1
+    if k != n:
+        return 1, math.inf, 0.0
+    c = np.linalg.cond(u1)
+    if not c < 1e14:
+        return 1, c, 0.0
+    if not c < 1e10:
+        return 2, c, 0.0
+    xt = np.linalg.solve(u1.T, u2.T)
+    xmax = 0.0
+    imax = 0.0
+    for i in range(n):
+        for j in range(n):
+            val = xt[j, i]
+            xmax = max(xmax, abs(val.real))
+            imax = max(imax, abs(val.imag))
+    for i in range(n):
+        for j in range(n):
+            x_out[i, j] = 0.5 * (xt[j, i].real + xt[i, j].real)
+    return 0, c, imax / max(xmax, 1e-300)
+
+
 def dare(
-    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None = None
+    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None = None,
+    *, method: str = "qz",
 ) -> NDArray[np.float64]:
     """Stabilizing solution X of the discrete Riccati equation (with optional cross weight N).
 
-    X = AᵀXA − (AᵀXB + N)(R + BᵀXB)⁻¹(BᵀXA + Nᵀ) + Q, solved by the ordered QZ decomposition
-    of the symplectic pencil (eigenvalues inside the unit circle).
+    X = AᵀXA − (AᵀXB + N)(R + BᵀXB)⁻¹(BᵀXA + Nᵀ) + Q. ``method="qz"`` (default): ordered QZ
+    decomposition of the symplectic pencil (eigenvalues inside the unit circle), which also
+    takes a singular A; ``"eigen"``: eigenvectors of the symplectic matrix (``_dare_eigen``,
+    A − B R⁻¹ Nᵀ must be invertible). Both results go through the same checks (residual,
+    stable closed loop).
     """
-    return _dare_checked(ad, bd, q, r, n_cross)[0]
+    return _dare_checked(ad, bd, q, r, n_cross, method)[0]
 
 
 def _dare_checked(
-    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None
+    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None,
+    method: str = "qz",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
+    if method not in ("qz", "eigen"):
+        raise DesignInputError(f"method: expected 'qz' or 'eigen', found {method!r}")
     a, b, qm, rm = _check_inputs(ad, bd, q, r)
     n, m = b.shape
     nc = np.zeros((n, m)) if n_cross is None else _matrix("N", n_cross, (n, m))
@@ -449,6 +584,19 @@ def _dare_checked(
     q2 = qm - nc @ rinv_nt
     q2 = 0.5 * (q2 + q2.T)
     g = b @ np.linalg.solve(rm, b.T)
+    if method == "eigen":
+        x = np.empty((n, n))
+        status, cond, imag = _dare_eigen(a2, g, q2, x)
+        if status == 1:
+            raise NotStabilizableError(
+                "symplectic matrix: expected an invertible A, no eigenvalues on the unit circle, "
+                f"n inside it and a regular U1 (is (A, B) stabilizable?), found cond(U1) = {cond:.3g}"
+            )
+        if status == 2:
+            raise IllConditionedError(f"stable eigenvectors: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}")
+        if imag > 1e-8:
+            raise IllConditionedError(f"Riccati solution: expected a real X, found relative imaginary part {imag:.3g}")
+        return _verify_discrete(a, b, qm, rm, nc, x)
     eye = np.eye(n)
     zero = np.zeros((n, n))
     left = np.block([[a2, zero], [-q2, eye]])
@@ -473,6 +621,13 @@ def _dare_checked(
         raise IllConditionedError(f"QZ basis: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}")
     x = np.linalg.solve(u1.T, u2.T).T
     x = 0.5 * (x + x.T)
+    return _verify_discrete(a, b, qm, rm, nc, x)
+
+
+def _verify_discrete(
+    a: NDArray[np.float64], b: NDArray[np.float64], qm: NDArray[np.float64], rm: NDArray[np.float64],
+    nc: NDArray[np.float64], x: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
     if not np.all(np.isfinite(x)):
         raise IllConditionedError("discrete Riccati solution: expected finite entries")
     s = rm + b.T @ x @ b
@@ -491,13 +646,15 @@ def _dare_checked(
 
 
 def dlqr(
-    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None = None
+    ad: ArrayLike, bd: ArrayLike, q: ArrayLike, r: ArrayLike, n_cross: ArrayLike | None = None,
+    *, method: str = "qz",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
     """Discrete LQR: gain F (m, n) for uₖ = −F xₖ, Riccati solution X, closed-loop poles.
 
-    Ordered like python-control's ``control.dlqr`` (K, S, E). Exceptions as ``care``.
+    Ordered like python-control's ``control.dlqr`` (K, S, E). ``method`` as ``dare``.
+    Exceptions as ``care``.
     """
-    x, f, e = _dare_checked(ad, bd, q, r, n_cross)
+    x, f, e = _dare_checked(ad, bd, q, r, n_cross, method)
     return f, x, e
 
 

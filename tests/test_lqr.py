@@ -161,3 +161,54 @@ def test_bad_inputs(args: tuple[np.ndarray, ...], match: str) -> None:
 def test_unknown_method() -> None:
     with pytest.raises(DesignInputError, match="method"):
         lqr(np.eye(1), np.eye(1), np.eye(1), np.eye(1), method="newton")
+
+
+def test_dare_eigen_against_scipy_and_qz() -> None:
+    # the symplectic-matrix eigenvector method against scipy's solver and the QZ method,
+    # on the sampled pendulum and on random stabilizable systems
+    import scipy.linalg
+
+    from agents.lqr import dare
+
+    a, b = linear_matrices(TABLE1_SIGMA, 0.435, 9.81)
+    ad, bd = zoh(a, b, 1e-3)
+    systems = [(ad, bd, Q, R)]
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        ar, br, qr, rr = _random_system(rng, 4, 2)
+        systems.append((*zoh(ar, br, 0.1), qr, rr))
+    for ad_, bd_, q_, r_ in systems:
+        ref = scipy.linalg.solve_discrete_are(ad_, bd_, q_, r_)
+        x = dare(ad_, bd_, q_, r_, method="eigen")
+        np.testing.assert_allclose(x, ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+        np.testing.assert_allclose(x, dare(ad_, bd_, q_, r_), rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+
+
+def test_dare_eigen_refuses_unstabilizable_and_bad_method() -> None:
+    from agents.lqr import dare
+
+    # an unstable mode (z = 2) that the input does not reach
+    ad = np.diag([2.0, 0.5])
+    bd = np.array([[0.0], [1.0]])
+    with pytest.raises(NotStabilizableError):
+        dare(ad, bd, np.eye(2), np.eye(1), method="eigen")
+    with pytest.raises(DesignInputError, match="expected 'qz' or 'eigen'"):
+        dare(ad, bd, np.eye(2), np.eye(1), method="doubling")
+
+
+def test_compiled_zoh_and_expm_against_scipy() -> None:
+    import scipy.linalg
+
+    from agents.lqr import expm_kernel, zoh_kernel
+
+    a, b = linear_matrices(TABLE1_SIGMA, 0.435, 9.81)
+    for dt in (1e-3, 0.05, 2.0):  # 2 s: ‖A T‖ > 1/2, the scaling and squaring path
+        ad_ref, bd_ref = zoh(a, b, dt)
+        ad, bd = np.empty((4, 4)), np.empty((4, 1))
+        zoh_kernel(a, b, dt, ad, bd)
+        np.testing.assert_allclose(ad, ad_ref, rtol=1e-12, atol=1e-14 * np.abs(ad_ref).max())
+        np.testing.assert_allclose(bd, bd_ref, rtol=1e-12, atol=1e-14 * np.abs(bd_ref).max())
+    m = np.random.default_rng(0).standard_normal((6, 6)) * 3.0
+    out = np.empty((6, 6))
+    expm_kernel(m, out)
+    np.testing.assert_allclose(out, scipy.linalg.expm(m), rtol=1e-10)
