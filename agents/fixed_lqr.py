@@ -1,8 +1,11 @@
 """``FixedLQR``: the paper's optimal regulator with a gain designed once.
 
 u = −F x̂ with F from the LQR of (9)-(10) on a given σ (default Table 1 at d = 0, i.e.
-``sigma(params, 0)``), Q = diag(1, 1, 100, 1), r = 1 (Table 2), and x̂ from the measured angles
-through ``agents.state_estimator`` (G1 velocity filters). The command saturates at ±i_max.
+``sigma(params, 0)``), Q = diag(1, 1, 100, 1), r = 1 (Table 2). The command saturates at ±i_max.
+x̂ comes from the measured angles and the applied command through the steady-state Kalman
+observer of ``agents.observer`` on the sampled model at the same σ (``estimator="kalman"``,
+default; the G1 velocity filters of ``agents.state_estimator`` away from upright), or from the
+G1 velocity filters alone (``estimator="filter"``, the estimator before the observer).
 
 For a batch of n observations the agent keeps one estimator state per env index
 (``agents.base.PerEnvAgent``).
@@ -18,9 +21,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
+from agents import filters, observer, state_estimator
 from agents.lqr import lqr, sampled_lqr
+from agents.observer import (
+    N_OD, N_OX, ObserverConfig, check_estimator, design_observer, observer_predict, switched_step,
+)
 from agents.state_estimator import StateEstimator, estimator_step
 from rip_env.errors import InvalidOptionError
+from rip_env.jitcache import source_stamp
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams
 from rip_env.params import sigma as sigma_at
@@ -62,6 +70,29 @@ def feedback_step(
     return min(max(u, -i_max), i_max)
 
 
+def _entry_points(stamp: str):  # type: ignore[no-untyped-def]
+    """The observer feedback kernel (``stamp``: see ``rip_env.jitcache``)."""
+
+    @numba.njit(cache=True, nogil=True)
+    def kalman_feedback_step(
+        fb: NDArray[np.float64], es: NDArray[np.float64], io: NDArray[np.float64],
+        xhat: NDArray[np.float64], gain: NDArray[np.float64], od: NDArray[np.float64],
+        ox: NDArray[np.float64], th1: float, th2: float, held: bool, switch: float, i_max: float,
+    ) -> float:
+        """Observer correction, u = sat(−F x̂) [A] and the observer's prediction in one call."""
+        stamp  # noqa: B018  (part of numba's cache key)
+        switched_step(fb, es, io, od, ox, th1, th2, 0.0, held, switch, xhat)
+        u = -(gain[0] * xhat[0] + gain[1] * xhat[1] + gain[2] * xhat[2] + gain[3] * xhat[3])
+        u = min(max(u, -i_max), i_max)
+        observer_predict(od, ox, xhat, u)
+        return u
+
+    return kalman_feedback_step
+
+
+kalman_feedback_step = _entry_points(source_stamp(observer, state_estimator, filters))
+
+
 class FixedLQR(PerEnvAgent):
     """Fixed-gain LQR on estimated state.
 
@@ -83,7 +114,13 @@ class FixedLQR(PerEnvAgent):
         ``"continuous"`` or ``"sampled"`` (``design_gain``).
     nan_policy
         ``"raise"`` (default): a non-finite angle raises ``InvalidObservationError``;
-        ``"hold"``: the last finite angles are reused for that sample.
+        ``"hold"``: the last finite angles are reused for that sample by the velocity filters,
+        and the observer skips its correction (x̂ is its prediction).
+    estimator
+        ``"kalman"`` (default): the observer of ``agents.observer``, designed on the same σ
+        at ``control_dt``; ``"filter"``: the G1 velocity filters only.
+    observer
+        ``ObserverConfig`` (noise model, switching angle); default ``ObserverConfig()``.
     """
 
     def __init__(
@@ -97,6 +134,8 @@ class FixedLQR(PerEnvAgent):
         tau_v: float = 3e-3,
         design: str = "continuous",
         nan_policy: str = "raise",
+        estimator: str = "kalman",
+        observer: ObserverConfig | None = None,
     ) -> None:
         self.obs_dim = check_obs_mode(obs_mode)
         self.obs_mode = obs_mode
@@ -119,12 +158,35 @@ class FixedLQR(PerEnvAgent):
         else:
             self.gain = design_gain(self.sigma_design, self.l1, self.g, design=design, dt=self.control_dt)
         self.estimator = StateEstimator(tau_v, self.control_dt, 0.0)
+        self.estimator_kind = check_estimator(estimator)
+        if observer is not None and not isinstance(observer, ObserverConfig):
+            raise InvalidOptionError(f"observer: expected an ObserverConfig, found {observer!r}")
+        self.observer_config = observer if observer is not None else ObserverConfig()
+        self._kalman = self.estimator_kind == "kalman"
+        self.observer = (
+            design_observer(self.sigma_design, self.l1, self.g, self.control_dt, self.observer_config)
+            if self._kalman else None
+        )
+        self.od = self.observer.od.copy() if self.observer is not None else np.zeros(N_OD)
+        self.ox = np.zeros(N_OX)
+        self._switch = float(self.observer_config.switch_angle)
         self._last = (0.0, 0.0)
+        self._held = False
         self._peers = []
 
     def _reset_one(self) -> None:
         self.estimator.reset()
+        self.ox[:] = 0.0
         self._last = (0.0, 0.0)
+
+    def _feedback(self, th1: float, th2: float) -> float:
+        est = self.estimator
+        if self._kalman:
+            return kalman_feedback_step(
+                est.fb, est.es, est.io, est.xhat, self.gain, self.od, self.ox, th1, th2,
+                self._held, self._switch, self.i_max,
+            )
+        return feedback_step(est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
 
     def _angles(self, o: NDArray[np.float64]) -> tuple[float, float, float]:
         if self.obs_mode == "state":
@@ -138,14 +200,15 @@ class FixedLQR(PerEnvAgent):
                     "(pass nan_policy='hold' to reuse the last finite sample)"
                 )
             th1, th2 = self._last
+            self._held = True
         else:
             self._last = (th1, th2)
+            self._held = False
         return th1, th2, d
 
     def _step_one(self, o: NDArray[np.float64]) -> float:
         th1, th2, _ = self._angles(o)
-        est = self.estimator
-        return feedback_step(est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
+        return self._feedback(th1, th2)
 
 
 def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> FixedLQR:

@@ -5,7 +5,9 @@ extension d it can compute σ(params, d) and redesign; what a self-tuning contro
 estimate, the oracle reads off the plant's construction. It still sees only the observation
 (measured angles and d), so it runs unchanged on the hardware backend as long as the given
 params describe the device. Redesigns happen when the measured d has moved by more than
-``redesign_tol`` [m] since the last one (a compiled eigenvector-method LQR, tens of µs).
+``redesign_tol`` [m] since the last one (a compiled eigenvector-method LQR, tens of µs); with
+``estimator="kalman"`` (default) the Kalman observer (``agents.observer``) is redesigned on the
+same σ at the same time (compiled ZOH and discrete eigenvector method, tens of µs more).
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.fixed_lqr import Q_PAPER, R_PAPER, FixedLQR, feedback_step
+from agents.fixed_lqr import Q_PAPER, R_PAPER, FixedLQR
 from agents.lqr import _lqr_kernel, raise_for_status
+from agents.observer import _kalman_kernel, raise_for_kalman_status
 from rip_env.errors import InvalidOptionError
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams, sigma
@@ -44,6 +47,9 @@ class OracleLQR(FixedLQR):
         self._f = np.zeros((1, 4))
         self._x = np.zeros((4, 4))
         self._poles = np.zeros(4, dtype=np.complex128)
+        self._p = np.zeros((4, 4))
+        self._opoles = np.zeros(4, dtype=np.complex128)
+        self._v = self.observer_config.measurement_variances()
         self.n_redesigns = 0
 
     def _reset_one(self) -> None:
@@ -51,11 +57,18 @@ class OracleLQR(FixedLQR):
         self._d_design = math.nan
 
     def redesign(self, d: float) -> None:
-        """Set the gain to the LQR of σ(params, d), d [m] (clipped to the stroke)."""
+        """Set the gain (and the observer) to the designs of σ(params, d), d [m] (clipped to the stroke)."""
         d = min(max(d, 0.0), self.params.stroke)
         a, b = linear_matrices(sigma(self.params, d), self.l1, self.g)
         status, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
         raise_for_status(status)
+        if self._kalman:
+            cfg = self.observer_config
+            status, _ = _kalman_kernel(
+                a, b, self.control_dt, cfg.input_noise, cfg.accel_noise, self._v[0], self._v[1],
+                self.od, self._p, self._opoles,
+            )
+            raise_for_kalman_status(status)
         self.gain[:] = self._f[0]
         self._d_design = d
         self.n_redesigns += 1
@@ -64,8 +77,7 @@ class OracleLQR(FixedLQR):
         th1, th2, d = self._angles(o)
         if math.isfinite(d) and not abs(d - self._d_design) <= self.redesign_tol:
             self.redesign(d)
-        est = self.estimator
-        return feedback_step(est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
+        return self._feedback(th1, th2)
 
 
 def make(*, obs_mode: str, control_dt: float, params: PlantParams, **kwargs: Any) -> OracleLQR:
