@@ -25,6 +25,7 @@ import scipy.linalg
 import rip_env  # noqa: F401  (registers the env)
 from agents.fixed_lqr import Q_PAPER, R_PAPER, FixedLQR
 from agents.lqr import _lqr_kernel
+from agents.observer import N_OD, ObserverConfig, _kalman_kernel
 from agents.oracle import OracleLQR
 from agents.self_tuning import SelfTuningLQR
 from rip_env.linear import linear_matrices
@@ -79,8 +80,14 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             target="median ≤ 10 µs, p99 ≤ 50 µs", note="filters + RLS + gate + feedback, estimation window open"),
         _row("SelfTuningLQR.predict (balance)", _time_predict(
             lambda: SelfTuningLQR(obs_mode="sensors"), obs, repeats), note="no estimation window"),
-        _row("FixedLQR.predict", _time_predict(lambda: FixedLQR(obs_mode="sensors"), obs, repeats)),
-        _row("OracleLQR.predict", _time_predict(lambda: OracleLQR(obs_mode="sensors"), obs, repeats)),
+        _row("FixedLQR.predict", _time_predict(lambda: FixedLQR(obs_mode="sensors"), obs, repeats),
+             target="median ≤ 10 µs", note="Kalman observer (default)"),
+        _row("FixedLQR.predict (estimator='filter')", _time_predict(
+            lambda: FixedLQR(obs_mode="sensors", estimator="filter"), obs, repeats)),
+        _row("OracleLQR.predict", _time_predict(lambda: OracleLQR(obs_mode="sensors"), obs, repeats),
+             target="median ≤ 10 µs", note="Kalman observer, redesigned with the gain"),
+        _row("OracleLQR.predict (estimator='filter')", _time_predict(
+            lambda: OracleLQR(obs_mode="sensors", estimator="filter"), obs, repeats)),
     ]
     a, b = linear_matrices(TABLE1_SIGMA, 0.435, 9.81)
     f = np.zeros((1, 4))
@@ -105,6 +112,16 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
                      baseline="scipy.linalg.solve_continuous_are",
                      baseline_value=float(np.median(ref_us)),
                      ratio=float(np.median(ref_us) / np.median(ours_us)), target="≤ 50 µs"))
+    v1, v2 = ObserverConfig().measurement_variances()
+    od, p_obs, opoles = np.zeros(N_OD), np.zeros((4, 4)), np.zeros(4, dtype=np.complex128)
+    obs_us = []
+    for _ in range(repeats):
+        for _ in range(m):
+            t0 = clock()
+            _kalman_kernel(a, b, 1e-3, 0.3, 0.5, v1, v2, od, p_obs, opoles)
+            obs_us.append(clock() - t0)
+    rows.append(_row("observer redesign (ZOH + symplectic eigenvectors + gain + checks)", np.asarray(obs_us) / 1e3,
+                     unit="µs (median)", note="agents.observer._kalman_kernel, with each gain redesign"))
     agent = SelfTuningLQR(obs_mode="sensors")
     sig = np.asarray(TABLE1_SIGMA) * np.array([1.0, 2.0, 1.4, 1.0, 1.0, 1.0])
     agent.try_redesign(sig)
