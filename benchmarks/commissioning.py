@@ -74,7 +74,7 @@ def run_job(job: Job) -> dict[str, Any]:
 
     dt = 1e-3
     n = int(round(job.duration / dt))
-    env = gym.make(rip_env.ENV_ID, obs_mode="sensors", task="swingup", control_dt=dt, max_episode_steps=n)
+    env = gym.make(rip_env.ENV_ID, obs_mode="sensors", task="swingup", control_dt=dt, episode_seconds=job.duration)
     kw: dict[str, Any] = {"task": "swingup"} if job.agent == "self-tuning" else {}
     agent: Any = make_agent(job.agent, obs_mode="sensors", control_dt=dt, params=PlantParams(), **kw)
     ext = {"profile": "step", "start": 0.0, "end": job.length, "at": job.at}
