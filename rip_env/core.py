@@ -22,7 +22,8 @@ computing exactly what the scalar code computes for one env.
 
 The entry points (``sim_step``, ``batch_step``, ``batch_step_parallel``, ``first_nonfinite``)
 are numba ``njit(cache=True)`` kernels whose cache entries are keyed by the sources of the
-modules they compile in (``rip_env.jitcache``); the small kernels are inlined into them.
+modules they compile in (``rip_env.jitcache``); the small kernels they call are plain numba
+functions that LLVM inlines into the batch loop (``rip_env.simd``).
 ``batch_step_parallel`` is the same loop as ``batch_step`` compiled with ``parallel=True``
 (``prange`` over blocks of ``BLOCK`` envs; the envs are independent, so the results do not
 depend on the thread count, which ``NUMBA_NUM_THREADS`` sets). With
@@ -77,10 +78,10 @@ from rip_env.simd import NoAliasCompiler
 from rip_env.sensors import normal_quantile, sample, sensor_tuple, sensor_tuple_at
 from rip_env.task import T_STATE_OBS, observation, rates, reward, task_tuple, terminated
 
-# The small kernels of the batch loop are inlined into it at numba's IR level: a call that
-# passes array views costs more than these kernels' work (refcounts, exploded structures),
-# and only inlined code vectorizes. Their code is cached within the entry points.
-_jit_inline = numba.njit(nogil=True, error_model="numpy", inline="always")
+# The small kernels of the batch loop: compiled on their own (not cached: their code is cached
+# within the entry points) and inlined into the loop by LLVM (rip_env.simd.compile_wide), as
+# only inlined code vectorizes.
+_jit_inline = numba.njit(nogil=True, error_model="numpy")
 
 BLOCK = 256
 """Envs per block of the batch kernels (and per task of ``batch_step_parallel``): the block's

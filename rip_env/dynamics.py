@@ -58,10 +58,10 @@ from rip_env.vecmath import sincos
 # error_model="numpy": a division by zero gives inf/NaN instead of raising, which keeps the
 # loops over envs free of exception branches, so that LLVM can vectorize them.
 _jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
-# The per-plant kernels are inlined into their callers at numba's IR level (their code is
-# cached within the callers): one plant's step is a few hundred floating-point operations,
-# and only inlined code can be vectorized across envs.
-_jit_inline = numba.njit(fastmath=False, nogil=True, error_model="numpy", inline="always")
+# The per-plant kernels: compiled on their own and linked into their callers (their code is
+# cached within the callers); LLVM inlines them into the vector env's loop over plants
+# (rip_env.simd.compile_wide), as only inlined code can be vectorized across envs.
+_jit_inline = numba.njit(fastmath=False, nogil=True, error_model="numpy")
 
 Coefficients = tuple[
     float, float, float, float, float, float, float, float,

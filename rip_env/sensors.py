@@ -50,7 +50,8 @@ def sensor_coefficients(s: SensorParams) -> NDArray[np.float64]:
     return c
 
 
-_inline = numba.njit(nogil=True, error_model="numpy", inline="always")
+# Linked into the kernels that call them (inlined there by LLVM); cached as part of those.
+_inline = numba.njit(nogil=True, error_model="numpy")
 
 SensorCoefficients = tuple[float, float, float, float, float, float, float, float, float]
 """The ``N_SENSOR_COEFFS`` sensor coefficients as a tuple, in the order of the ``S_*`` indices."""
@@ -167,9 +168,9 @@ def sample(
     )
 
 
-def _entry_points(stamp: str) -> Any:
-    """Build the cached ``measure`` (``stamp``: the source of ``rip_env.vecmath``, which it
-    compiles in; see ``rip_env.jitcache``)."""
+def _entry_points(stamp: str) -> tuple[Any, Any]:
+    """Build the cached ``measure`` and ``measure_uniform`` (``stamp``: the source of
+    ``rip_env.vecmath``, which they compile in; see ``rip_env.jitcache``)."""
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def measure(
@@ -190,7 +191,26 @@ def _entry_points(stamp: str) -> Any:
             sensor_tuple(sc), x[0], x[2], current, extension, noise
         )
 
-    return measure
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def measure_uniform(
+        sc: NDArray[np.float64],
+        x: NDArray[np.float64],
+        current: float,
+        extension: float,
+        u: float,
+        out: NDArray[np.float64],
+    ) -> None:
+        """``measure`` with the noise Φ⁻¹(u) of a uniform draw u ∈ [0, 1) (``normal_quantile``).
+
+        The simulated backend's reset calls this rather than ``normal_quantile`` from Python,
+        which would compile it afresh in every process (it is not cached on its own).
+        """
+        stamp  # noqa: B018  (part of numba's cache key)
+        out[0], out[1], out[2], out[3] = sample(
+            sensor_tuple(sc), x[0], x[2], current, extension, normal_quantile(u)
+        )
+
+    return measure, measure_uniform
 
 
-measure = _entry_points(source_stamp(vecmath))
+measure, measure_uniform = _entry_points(source_stamp(vecmath))

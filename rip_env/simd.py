@@ -8,6 +8,13 @@ only when
 - the loop body makes no calls: no C library functions (``rip_env.vecmath`` replaces sin, cos
   and the float modulo), no exception branches (error_model "numpy": a division by zero gives
   inf or NaN), no reference counting of arrays passed to helpers that write into them;
+- every kernel the loop body calls is inlined into it. The small kernels (``rip_env.dynamics``,
+  ``sensors``, ``task``, ``vecmath``) are ordinary numba functions, each compiled on its own
+  and linked into its callers as LLVM code; ``compile_wide`` raises LLVM's inlining threshold
+  while the batch kernel compiles, so LLVM inlines all of them into its loops. (numba's own
+  IR-level ``inline="always"`` gives the same machine code but copies and re-types the whole
+  call tree in Python: it made a cold first vector step cost about 27 s, and the first single
+  step about 9 s, on an idle machine of this kind; benchmarks/cold_start.py);
 - every address is an affine function of the loop counter: loops run from 0 with a
   non-negative offset, which lets LLVM drop numba's negative-index wraparound;
 - no two arrays can overlap. numba cannot know that its array arguments are distinct, so
@@ -16,11 +23,11 @@ only when
   which marks every pointer argument ``noalias``: a promise, kept by the vector env, that the
   arrays it passes are distinct allocations.
 
-``compile_wide`` compiles a kernel with LLVM told to use 8 lanes per vector (512-bit AVX-512
+``compile_wide`` compiles a kernel with that inlining threshold and with LLVM told to use 8 lanes per vector (512-bit AVX-512
 registers on CPUs that have them, two 256-bit ones on AVX2 CPUs): LLVM's cost model otherwise
 picks 4 lanes on AVX-512 CPUs, and the batch step is compute-bound (the plant loop takes about
-20 % less time at 8 lanes). The setting is process-wide, so it is set only while the kernel
-compiles and reset right after.
+20 % less time at 8 lanes). Both settings are process-wide, so they are set only while
+the kernel compiles and reset right after.
 
 tests/test_simd.py checks that the compiled batch step contains vector instructions.
 """
@@ -40,6 +47,14 @@ from numba.core.dispatcher import Dispatcher
 
 LANES = 8
 """Vector lanes (float64 values per instruction) ``compile_wide`` asks LLVM for."""
+
+INLINE_THRESHOLD = 100_000
+"""LLVM's inlining threshold while ``compile_wide`` compiles: high enough that every kernel the
+batch step calls is inlined into its loops (module docstring)."""
+
+_O3_INLINE_THRESHOLD = 250
+"""LLVM's threshold at numba's default optimisation level 3, restored after a compilation (an
+option once set stays set, so "unset" is not available)."""
 
 _compile_lock = threading.Lock()
 
@@ -73,10 +88,12 @@ def compile_wide(kernel: Any, args: tuple[Any, ...]) -> None:
         saved = os.dup(2)
         os.dup2(captured.fileno(), 2)
         llvm.set_option("", f"--force-vector-width={LANES}")
+        llvm.set_option("", f"--inline-threshold={INLINE_THRESHOLD}")
         try:
             kernel.compile(signature)
         finally:
             llvm.set_option("", "--force-vector-width=0")
+            llvm.set_option("", f"--inline-threshold={_O3_INLINE_THRESHOLD}")
             sys.stderr.flush()
             os.dup2(saved, 2)
             os.close(saved)

@@ -4,8 +4,8 @@ The single env (any backend, simulated or hardware), the vector env and the devi
 turn measurements into (observation, reward, terminated) with the compiled kernels of this
 module, so the task logic exists in one place. The kernels work on plain floats and on a small
 float64 configuration vector ``cfg`` (layout below, built by ``task_config``). They are numba
-kernels: ``observation``, ``reward``, ``terminated`` and ``task_step`` are inlined into the
-compiled callers (the vector env's batch loop); ``evaluate`` and ``write_observation`` are
+kernels: ``observation``, ``reward``, ``terminated`` and ``task_step`` are called by the
+compiled callers (inlined by LLVM into the vector env's batch loop); ``evaluate`` and ``write_observation`` are
 their cached entry points for Python (the single env). With ``NUMBA_DISABLE_JIT=1`` the same
 code runs as Python with the same results (slower); ``kernel.py_func`` is the uncompiled
 reference path.
@@ -50,9 +50,9 @@ TASK_CODES: dict[str, float] = {
 }
 """The task code of ``cfg[T_TASK]`` for each task name (``rip_env.env.TASKS``)."""
 
-# Inlined into compiled callers, where a call would cost more than the kernels' work. Not
-# cached: their code is cached as part of the entry points below and of the batch loop.
-_inline = numba.njit(nogil=True, error_model="numpy", inline="always")
+# Called by compiled callers, which LLVM inlines them into (rip_env.simd). Not cached: their
+# code is cached as part of the entry points below and of the batch loop.
+_inline = numba.njit(nogil=True, error_model="numpy")
 
 
 def task_config(

@@ -33,8 +33,8 @@ import math
 import numba
 import numpy as np
 
-# Inlined at numba's IR level into every kernel that calls them; compiled as part of those.
-_inline = numba.njit(nogil=True, error_model="numpy", inline="always")
+# Linked into every kernel that calls them (inlined there by LLVM); cached as part of those.
+_inline = numba.njit(nogil=True, error_model="numpy")
 
 EXACT_RANGE = 2.0**20 * math.pi / 2.0
 """|x| [rad] up to which the argument reduction is exact (k·P1 and k·P2 have <= 53 bits)."""
