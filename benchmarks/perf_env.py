@@ -12,11 +12,17 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 - physics floor: ``rip_env.dynamics.advance_columns`` alone (the plant's RK4 for 1024 envs: no
   sensors, task, info, autoreset or Python) against the same ``CartPoleVectorEnv``: the
   ratio the vector env could reach on one thread if everything but the physics were free.
-- cost growth: µs per vector step and env-steps/s for N = 1, 16, 256, 1024, 4096, with
-  ``CartPoleVectorEnv`` at the same N.
-- first call: a fresh interpreter that imports the package, builds the single env and the
-  vector env and takes one step with each, with an empty numba cache (``NUMBA_CACHE_DIR`` in a
-  temporary folder: every kernel compiles) and again with that cache filled.
+- full step / physics: the vector env's step against that physics floor, both timed
+  alternately in this process (target >= 0.5).
+- cost growth: µs per vector step and env-steps/s for N = 1, 16, 256, 1024, 4096, 16384, with
+  ``CartPoleVectorEnv`` at the same N (target ratio >= 1.0 at each N).
+- threads: ``parallel=True`` against one thread at N = 4096 and 16384, timed alternately.
+- cold start (``benchmarks/cold_start.py``): fresh interpreters with an empty numba cache
+  (``NUMBA_CACHE_DIR`` a new temporary folder): first single-env step, first vector step,
+  first ``SelfTuningLQR.predict``, each also with that cache filled.
+
+Every row carries the 1-minute load average when it was measured (``load_avg``): on a shared
+machine the absolute figures, and the thread speedups most of all, depend on it.
 
 Run ``python benchmarks/perf_env.py [--quick] [--repeats R]``; ``benchmarks/perf.py`` imports
 ``run``.
@@ -30,10 +36,7 @@ import os
 os.environ["OPENBLAS_NUM_THREADS"] = "1"
 
 import argparse
-import json
-import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -42,7 +45,8 @@ from typing import Any
 import numpy as np
 
 ENV_ID = "RotaryPendulumExtensible-v0"
-GROWTH_N = (1, 16, 256, 1024, 4096)
+GROWTH_N = (1, 16, 256, 1024, 4096, 16384)
+THREAD_N = (4096, 16384)
 VECTOR_N = 1024
 
 
@@ -107,39 +111,11 @@ def _ours(n: int, parallel: bool = False) -> tuple[Any, np.ndarray]:
     return env, np.zeros((n, 1), dtype=np.float32)
 
 
-_FIRST_CALL = """
-import os, time, json
-t0 = time.perf_counter()
-import numpy as np, gymnasium as gym, rip_env
-t1 = time.perf_counter()
-env = gym.make("RotaryPendulumExtensible-v0")
-env.reset(seed=0)
-env.step(np.zeros(1, dtype=np.float32))
-t2 = time.perf_counter()
-vec = gym.make_vec("RotaryPendulumExtensible-v0", num_envs=4, vectorization_mode="vector_entry_point")
-vec.reset(seed=0)
-vec.step(np.zeros((4, 1), dtype=np.float32))
-t3 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "single_s": t2 - t1, "vector_s": t3 - t2}))
-"""
-
-
-def _first_call(cache_dir: str) -> dict[str, float]:
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, OPENBLAS_NUM_THREADS="1")
-    t0 = time.perf_counter()
-    out = subprocess.run(
-        [sys.executable, "-c", _FIRST_CALL], env=env, check=True, capture_output=True,
-        text=True, timeout=600,
-    )
-    total = time.perf_counter() - t0
-    figures = json.loads(out.stdout.strip().splitlines()[-1])
-    figures["process_s"] = total
-    return figures
-
-
 def _row(name: str, value: float, unit: str, **extra: Any) -> dict[str, Any]:
     row: dict[str, Any] = {"name": name, "value": value, "unit": unit}
     row.update(extra)
+    if hasattr(os, "getloadavg"):
+        row["load_avg"] = round(os.getloadavg()[0], 1)
     return row
 
 
@@ -170,16 +146,20 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
     vec_steps = 30 if quick else 200
     cp_env, cp_act = _cartpole(VECTOR_N)
     cp_rate = _vector_rate(cp_env, vec_steps, cp_act)
+    serial_env, serial_act = _ours(VECTOR_N)
+    serial_rate = _vector_rate(serial_env, vec_steps, serial_act)
     for parallel in (False, True):
-        env, act = _ours(VECTOR_N, parallel)
-        ours_v, cp = _median_rates(_vector_rate(env, vec_steps, act), cp_rate, repeats)
+        env, act = (serial_env, serial_act) if not parallel else _ours(VECTOR_N, parallel)
+        rate = serial_rate if not parallel else _vector_rate(env, vec_steps, act)
+        ours_v, cp = _median_rates(rate, cp_rate, repeats)
         threads = numba.get_num_threads() if parallel else 1
         rows.append(_row(
             f"vector env, {VECTOR_N} envs, {threads} thread(s)", ours_v, "env-steps/s",
             baseline=f"CartPoleVectorEnv({VECTOR_N}), 1 thread", baseline_value=cp,
             ratio=ours_v / cp, target=">= 1.0" if not parallel else "",
         ))
-        env.close()
+        if parallel:
+            env.close()
 
     import numba
 
@@ -215,6 +195,13 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
         "env-steps/s", baseline=f"CartPoleVectorEnv({VECTOR_N}), 1 thread", baseline_value=cp,
         ratio=floor / cp,
     ))
+    full, floor = _median_rates(serial_rate, physics, repeats)
+    rows.append(_row(
+        f"full vector step / physics floor, {VECTOR_N} envs, 1 thread", full, "env-steps/s",
+        baseline="dynamics.advance_columns alone", baseline_value=floor, ratio=full / floor,
+        target=">= 0.5",
+    ))
+    serial_env.close()
 
     for n in GROWTH_N:
         steps = max(5, (20_000 if quick else 200_000) // n)
@@ -227,19 +214,28 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             f"growth: vector env N={n}", 1e6 * n / ours_n, "us/step",
             env_steps_per_s=round(ours_n), cartpole_us_per_step=round(1e6 * n / cp_n, 1),
             baseline=f"CartPoleVectorEnv({n})", baseline_value=cp_n, ratio=ours_n / cp_n,
+            target=">= 1.0",
         ))
         env.close()
 
-    with tempfile.TemporaryDirectory() as cache:
-        cold = _first_call(cache)
-        warm = _first_call(cache)
-    for label, fig in (("cold cache (compile)", cold), ("warm cache (load)", warm)):
+    for n in THREAD_N:
+        steps = max(5, (20_000 if quick else 100_000) // n)
+        env, act = _ours(n)
+        par_env, par_act = _ours(n, parallel=True)
+        par_n, one_n = _median_rates(
+            _vector_rate(par_env, steps, par_act), _vector_rate(env, steps, act), repeats
+        )
         rows.append(_row(
-            f"first call, {label}: import + first single-env step + first vector step",
-            fig["import_s"] + fig["single_s"] + fig["vector_s"], "s",
-            import_s=round(fig["import_s"], 2), single_env_s=round(fig["single_s"], 2),
-            vector_env_s=round(fig["vector_s"], 2), process_s=round(fig["process_s"], 2),
+            f"threads: vector env N={n}, parallel=True ({numba.get_num_threads()} threads)",
+            par_n, "env-steps/s", baseline="the same env, one thread", baseline_value=one_n,
+            ratio=par_n / one_n, target=">= 1.6",
         ))
+        env.close()
+        par_env.close()
+
+    from benchmarks import cold_start
+
+    rows.extend(cold_start.run(repeats=1))
     return rows
 
 

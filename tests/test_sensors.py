@@ -221,3 +221,17 @@ def test_replace_validates_and_rejects_unknown_fields() -> None:
         SensorParams().replace(noise=0.1)
     with pytest.raises(InvalidParameterError, match=r"expected 0 or 1"):
         SensorParams().replace(delay_samples=3)
+
+
+def test_measure_uniform_equals_measure_of_the_quantile() -> None:
+    # The simulated backend's reset measures through measure_uniform (a cached kernel) instead
+    # of calling normal_quantile from Python: same bits as measure(normal_quantile(u)).
+    from rip_env.sensors import measure_uniform
+
+    sc = sensor_coefficients(SensorParams())
+    x = np.array([0.3, -1.0, 0.02, 0.5])
+    for u in (0.0, 1e-300, 0.01, 0.3, 0.5, 0.97, 1.0 - 2.0**-53):
+        a, b = np.zeros(4), np.zeros(4)
+        measure(sc, x, 0.7, 0.25, normal_quantile(u), a)
+        measure_uniform(sc, x, 0.7, 0.25, u, b)
+        assert a.tobytes() == b.tobytes(), u

@@ -43,3 +43,21 @@ def test_batch_step_is_vectorized() -> None:
     assert packed_floor and packed_sqrt and len(packed_mul) > 100, (
         len(packed_floor), len(packed_sqrt), len(packed_mul)
     )
+
+
+def test_small_kernels_are_left_to_llvm_to_inline() -> None:
+    # numba's IR-level inline="always" gives the same machine code but deep-copies and
+    # re-types the whole call tree at every call site, which made a cold first step cost
+    # tens of seconds (benchmarks/cold_start.py); LLVM inlines plain callees instead
+    # (rip_env.simd.compile_wide). Guards that choice without timing anything.
+    from numba.core.registry import CPUDispatcher
+
+    from rip_env import dynamics, sensors, task, vecmath
+
+    inlined = [
+        f"{module.__name__}.{name}"
+        for module in (core, dynamics, sensors, task, vecmath)
+        for name, obj in vars(module).items()
+        if isinstance(obj, CPUDispatcher) and obj.targetoptions.get("inline") == "always"
+    ]
+    assert inlined == [], inlined

@@ -1,0 +1,181 @@
+"""Cold start: the first calls of a fresh process with an empty numba cache.
+
+Each figure comes from its own fresh interpreter whose ``NUMBA_CACHE_DIR`` is a new empty
+temporary folder, so every compiled kernel the call needs compiles (nothing is loaded from an
+earlier run). Rows:
+
+- ``single``: ``gym.make("RotaryPendulumExtensible-v0")`` + ``reset`` + one ``step``;
+- ``vector``: ``gym.make_vec(..., num_envs=4, vectorization_mode="vector_entry_point")`` +
+  ``reset`` + one ``step`` (which also builds its private single envs);
+- ``self_tuning``: ``SelfTuningLQR()`` + one ``predict`` on the reset observation of a single env
+  (``obs_mode="sensors"``, the agent's default; the env's own compilation is not counted);
+
+each once more with the cache the cold run filled (``warm``: the kernels load from disk).
+Every figure is the wall time of the calls after the imports (``import_s`` is given apart;
+``cpu_s`` is the same calls' CPU time, which a busy machine inflates less than the wall time), and
+``compiled`` lists the kernels numba compiled in that process with the seconds each took
+(numba's ``numba:compile`` events, nested compilations counted in their caller).
+
+Run ``python benchmarks/cold_start.py [--repeats R]``; ``benchmarks/perf_env.py`` imports ``run``
+for its cold-start rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+TARGETS_S = {"single": 5.0, "vector": 10.0, "self_tuning": 5.0}
+"""The issue's cold-start targets [s] per case."""
+
+_PRELUDE = """
+import json, os, sys, time
+t0 = time.perf_counter()
+c0 = time.process_time()
+from numba.core import event
+import numpy as np, gymnasium as gym
+import rip_env
+"""
+
+_CASES = {
+    "single": """
+t1 = time.perf_counter()
+c1 = time.process_time()
+env = gym.make("RotaryPendulumExtensible-v0")
+env.reset(seed=0)
+env.step(np.zeros(1, dtype=np.float32))
+""",
+    "vector": """
+t1 = time.perf_counter()
+c1 = time.process_time()
+vec = gym.make_vec("RotaryPendulumExtensible-v0", num_envs=4, vectorization_mode="vector_entry_point")
+vec.reset(seed=0)
+vec.step(np.zeros((4, 1), dtype=np.float32))
+""",
+    "self_tuning": """
+from agents.self_tuning import SelfTuningLQR
+t1 = time.perf_counter()
+c1 = time.process_time()
+env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors")
+obs, _ = env.reset(seed=0)
+t_env = time.perf_counter()
+c_env = time.process_time()
+agent = SelfTuningLQR()
+agent.predict(obs)
+""",
+}
+
+_EPILOGUE = """
+t2 = time.perf_counter()
+c2 = time.process_time()
+out = {"import_s": t1 - t0, "call_s": t2 - t1, "call_cpu_s": c2 - c1}
+if "t_env" in globals():
+    out["env_s"] = t_env - t1
+    out["call_s"] = t2 - t_env
+    out["call_cpu_s"] = c2 - c_env
+print(json.dumps(out))
+"""
+
+_RECORD = """
+_compiled = []
+class _Rec(event.Listener):
+    def __init__(self):
+        self.depth = 0
+        self.t = {}
+    def on_start(self, ev):
+        self.depth += 1
+        self.t[id(ev.data["dispatcher"]), str(ev.data["args"])] = time.perf_counter()
+    def on_end(self, ev):
+        self.depth -= 1
+        key = id(ev.data["dispatcher"]), str(ev.data["args"])
+        if self.depth == 0:
+            _compiled.append((ev.data["dispatcher"].py_func.__qualname__, time.perf_counter() - self.t[key]))
+event.register("numba:compile", _Rec())
+"""
+
+
+def _script(case: str, record: bool) -> str:
+    epilogue = _EPILOGUE
+    if record:
+        epilogue += "print(json.dumps({'compiled': _compiled}))\n"
+    return _PRELUDE + (_RECORD if record else "") + _CASES[case] + epilogue
+
+
+def measure(case: str, cache_dir: str, record: bool = False) -> dict[str, Any]:
+    """Run ``case`` in a fresh interpreter with ``NUMBA_CACHE_DIR=cache_dir``; its figures."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, OPENBLAS_NUM_THREADS="1")
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env.pop("NUMBA_DISABLE_JIT", None)
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-c", _script(case, record)], env=env, capture_output=True, text=True,
+        timeout=900, cwd=ROOT,
+    )
+    if out.returncode != 0:
+        raise RuntimeError(f"cold start {case!r} failed:\n{out.stderr[-2000:]}")
+    figures: dict[str, Any] = {"process_s": time.perf_counter() - t0}
+    for line in out.stdout.strip().splitlines():
+        if line.startswith("{"):
+            figures.update(json.loads(line))
+    return figures
+
+
+def run(repeats: int = 1, quick: bool = False, record: bool = True) -> list[dict[str, Any]]:
+    """Rows (``benchmarks/perf.py`` format) of each case, cold and warm: medians of
+    ``repeats`` fresh processes, each cold one with its own empty cache (``quick`` is
+    accepted for ``perf.py`` and changes nothing: a cold start has one length)."""
+    rows: list[dict[str, Any]] = []
+    for case, target in TARGETS_S.items():
+        cold, warm = [], []
+        compiled: list[tuple[str, float]] = []
+        for r in range(repeats):
+            with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+                fig = measure(case, cache, record=record and r == 0)
+                cold.append(fig)
+                compiled = fig.get("compiled", compiled)
+                warm.append(measure(case, cache))
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+        c = float(np.median([f["call_s"] for f in cold]))
+        cpu = float(np.median([f["call_cpu_s"] for f in cold]))
+        w = float(np.median([f["call_s"] for f in warm]))
+        top = sorted(compiled, key=lambda kv: -kv[1])[:6]
+        rows.append({
+            "name": f"cold start: {case} (empty numba cache, fresh process)",
+            "value": c, "unit": "s", "target": f"<= {target:g}", "met": c <= target,
+            "cpu_s": round(cpu, 2), "warm_cache_s": round(w, 3),
+            "import_s": round(float(np.median([f["import_s"] for f in cold])), 2),
+            "compiled": ", ".join(f"{n} {t:.1f}s" for n, t in top),
+            "load_avg": round(load, 1),
+        })
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=1, help="fresh processes per figure (median)")
+    parser.add_argument("--case", choices=tuple(TARGETS_S), default=None, help="only this case")
+    args = parser.parse_args()
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    if args.case is not None:
+        with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+            print(json.dumps(measure(args.case, cache, record=True), indent=1))
+        return
+    from benchmarks.perf import markdown_table
+
+    print(markdown_table({"cold_start": run(repeats=args.repeats)}))
+
+
+if __name__ == "__main__":
+    main()
