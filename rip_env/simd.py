@@ -13,8 +13,9 @@ only when
   and linked into its callers as LLVM code; ``compile_wide`` raises LLVM's inlining threshold
   while the batch kernel compiles, so LLVM inlines all of them into its loops. (numba's own
   IR-level ``inline="always"`` gives the same machine code but copies and re-types the whole
-  call tree in Python: it made a cold first vector step cost about 27 s, and the first single
-  step about 9 s, on an idle machine of this kind; benchmarks/cold_start.py);
+  call tree in Python: with it a cold first vector step took 89 s of CPU time against 25.5 s
+  without, the first single step 28.5 s against 13.7 s, in one run of
+  benchmarks/cold_start.py on a busy 2-core VM);
 - every address is an affine function of the loop counter: loops run from 0 with a
   non-negative offset, which lets LLVM drop numba's negative-index wraparound;
 - no two arrays can overlap. numba cannot know that its array arguments are distinct, so

@@ -37,8 +37,9 @@ same, much slower.
 
 Memory: each env's batch state is under 1 KiB, plus its private single env.
 
-The first step compiles the batch kernel (about 25 s) unless numba's on-disk cache holds it
-from an earlier run (then about 0.1 s); ``benchmarks/perf_env.py`` measures both.
+The first step compiles the batch kernel unless numba's on-disk cache holds it from an
+earlier run (then it loads in a fraction of a second); ``benchmarks/cold_start.py`` measures
+both.
 """
 
 from __future__ import annotations
