@@ -19,8 +19,8 @@ from rip_env.task import evaluate, task_config
 LIMIT, TRAVEL = 0.5, 2.0
 
 
-def _terminated(kernel: object, theta1: float, theta2: float, balance: bool = True) -> bool:
-    cfg = task_config(1e-3, (0.01, 1.0, 0.01), LIMIT, TRAVEL, balance, True)
+def _terminated(kernel: object, theta1: float, theta2: float, task: str = "balance") -> bool:
+    cfg = task_config(1e-3, (0.01, 1.0, 0.01), LIMIT, TRAVEL, task, True)
     obs = np.zeros(6, dtype=np.float32)
     _, term = kernel(cfg, theta1, theta2, theta1, theta2, 0.0, 0.0, 0.0, obs)  # type: ignore[operator]
     return bool(term)
@@ -32,12 +32,13 @@ def test_a_measurement_on_a_limit_is_alive_and_one_ulp_beyond_ends_the_episode(k
         # θ2 on / beyond theta2_limit (balance task)
         assert not _terminated(kernel, 0.0, sign * LIMIT)
         assert _terminated(kernel, 0.0, sign * math.nextafter(LIMIT, math.inf))
-        # θ1 on / beyond arm_travel (both tasks)
-        for balance in (True, False):
-            assert not _terminated(kernel, sign * TRAVEL, 0.0, balance)
-            assert _terminated(kernel, sign * math.nextafter(TRAVEL, math.inf), 0.0, balance)
-    # the hanging task ignores θ2
-    assert not _terminated(kernel, 0.0, math.pi, balance=False)
+        # θ1 on / beyond arm_travel (every task)
+        for task in ("balance", "hanging", "swingup"):
+            assert not _terminated(kernel, sign * TRAVEL, 0.0, task)
+            assert _terminated(kernel, sign * math.nextafter(TRAVEL, math.inf), 0.0, task)
+    # the hanging and swing-up tasks ignore θ2
+    for task in ("hanging", "swingup"):
+        assert not _terminated(kernel, 0.0, math.pi, task)
 
 
 def test_balance_episode_with_limit_pi_survives_an_encoder_reading_of_minus_pi() -> None:
