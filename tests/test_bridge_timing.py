@@ -31,6 +31,8 @@ from rip_env.hardware.errors import DeviceTimeoutError, WatchdogTrippedError
 from rip_env.hardware.framing import StreamDecoder, encode_frame
 
 UPRIGHT = np.array([0.0, 0.0, 0.02, 0.0])
+POLL_COST = 5e-6
+"""Virtual seconds one read takes even with a zero timeout."""
 
 
 class VirtualClock:
@@ -78,7 +80,9 @@ class VirtualLink:
         self.device.outbox.clear()
 
     def read(self, timeout: float) -> bytes:
-        deadline = self.clock.now + max(timeout, 0.0)
+        # A poll (timeout 0) costs real time too: without that, a host that polls around the
+        # due frame (the bridge's spin) would spin forever on a clock that never moves.
+        deadline = self.clock.now + max(timeout, POLL_COST)
         while True:
             self._collect()
             if self._out:
