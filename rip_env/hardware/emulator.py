@@ -1,7 +1,7 @@
 """Device emulator: the firmware of the pendulum controller, in real time, on a pty or TCP.
 
 ``python -m rip_env.hardware.emulator [--tcp PORT | --pty] [--rate HZ] [--watchdog-ms MS]
-[--plant plant.json] [--test-commands] [--seed N]`` prints one line ``RIP-EMULATOR READY url=<url>`` (the url to give
+[--plant plant.json] [--test-commands] [--seed N] [--core python|c]`` prints one line ``RIP-EMULATOR READY url=<url>`` (the url to give
 the bridge: ``socket://127.0.0.1:PORT`` or ``/dev/pts/N``) and then runs until SIGTERM or
 SIGINT. SIGUSR1 presses the e-stop button.
 
@@ -67,6 +67,9 @@ _PLACE_RATE_MAX = 100.0
 """Largest |θ̇1|, |θ̇2| a PLACE may ask for [rad/s] (a hand does not spin a pendulum faster)."""
 _PLACE_THETA2_MAX = 4.0 * math.pi
 """Largest |θ2| a PLACE may ask for [rad]."""
+CORES = ("python", "c")
+"""Device logics ``--core`` selects: this module's ``Device`` or the C firmware core
+(``rip_env.hardware.ccore.CDevice``)."""
 _BUSY_WAIT = 2.0
 """How long a refused second TCP client may stay connected without sending a frame [s]."""
 
@@ -315,7 +318,8 @@ class Device:
                 flags |= P.Flag.HELD
         else:
             m = self.plant.step(setpoint, ext_sp)
-            if abs(m.theta1) > self.params.arm_travel:
+            # On the encoder counts, as firmware sees θ1 (and the C core decides, bit for bit).
+            if abs(round(m.theta1 / self._q1)) * self._q1 > self.params.arm_travel:
                 self._latch(P.Flag.ARM_LIMIT, P.Fault.ARM_LIMIT)
         self.last = m
         if self.enabled:
@@ -507,12 +511,14 @@ class Emulator:
         link: str = "tcp",
         port: int = 0,
         spin: float = 2e-4,
+        decoder: Any = None,
     ) -> None:
+        """``decoder``: the stream decoder of the device's core (default ``StreamDecoder``)."""
         self.device = device
         self.link = _Link(link, port)
         self.url = self.link.url
         self.spin = float(spin)
-        self.decoder = StreamDecoder()
+        self.decoder = decoder if decoder is not None else StreamDecoder()
         self._stop = False
         self.samples = 0
         self.resyncs = 0
@@ -597,6 +603,10 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--realtime", action="store_true",
                     help="run under SCHED_FIFO (needs root or CAP_SYS_NICE; see rip_env.hardware.realtime)")
     ap.add_argument("--seconds", type=float, default=None, help="exit after this long")
+    ap.add_argument("--core", default="python", metavar="{python,c}",
+                    help="device logic: 'python' (Device, the default) or 'c' (the firmware core "
+                         "firmware/src through ctypes, the Python plant behind its HAL; built "
+                         "with `make -C firmware host`)")
     return ap.parse_args(argv), ap
 
 
@@ -634,6 +644,8 @@ def main(argv: list[str] | None = None) -> int:
             if not (major.isdigit() and (minor.isdigit() or not minor)):
                 raise InvalidOptionError(f"--protocol-version: expected MAJOR.MINOR, found {a.protocol_version!r}")
             version = (int(major), int(minor or 0))
+        if a.core not in CORES:
+            raise InvalidOptionError(f"--core: expected one of {', '.join(CORES)}, found {a.core!r}")
         params = load_plant(a.plant) if a.plant is not None else PlantParams()
         config = DeviceConfig(
             sample_rate=a.rate, watchdog_timeout=a.watchdog_ms * 1e-3, test_commands=a.test_commands,
@@ -641,10 +653,21 @@ def main(argv: list[str] | None = None) -> int:
         )
     except InvalidOptionError as e:
         ap.error(str(e))  # usage and the message on stderr, exit status 2
-    device = Device(config, params)
+    decoder = None
+    if a.core == "c":
+        from rip_env.hardware import ccore
+
+        try:
+            device: Any = ccore.CDevice(config, params)
+            decoder = ccore.CStreamDecoder()
+        except ccore.CoreUnavailableError as e:
+            print(f"emulator: --core c: {e}", file=sys.stderr, flush=True)
+            return 2
+    else:
+        device = Device(config, params)
     if a.realtime:
         request_realtime()
-    emu = Emulator(device, "pty" if a.pty else "tcp", a.tcp or 0, spin=a.spin_us * 1e-6)
+    emu = Emulator(device, "pty" if a.pty else "tcp", a.tcp or 0, spin=a.spin_us * 1e-6, decoder=decoder)
     signal.signal(signal.SIGTERM, lambda *_: emu.stop())
     signal.signal(signal.SIGINT, lambda *_: emu.stop())
     signal.signal(signal.SIGUSR1, lambda *_: device.press_estop())
