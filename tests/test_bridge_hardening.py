@@ -31,8 +31,10 @@ from rip_env.hardware.errors import (
     EStopError,
     HandshakeError,
 )
-from rip_env.hardware.faults import EmulatorProcess, ScriptedDevice, emulator_process
+from rip_env.hardware.faults import EmulatorProcess, ScriptedDevice, emulator_process, make_device
 from rip_env.params import PlantParams
+
+pytestmark = pytest.mark.usefixtures("device_core")
 
 UPRIGHT = np.array([0.0, 0.0, 0.02, 0.0])
 FAST: dict[str, Any] = {"place": "emulator", "settle_time": 0.005, "timeout": 1.0}
@@ -40,7 +42,7 @@ M32 = 2**32
 
 
 def _device(**kw: Any) -> Device:
-    return Device(DeviceConfig(seed=3, test_commands=True, **kw))
+    return make_device(DeviceConfig(seed=3, test_commands=True, **kw))
 
 
 def _tick(dev: Device) -> P.Telemetry:
@@ -211,7 +213,7 @@ def test_a_second_host_on_the_same_pty_is_refused() -> None:
 # ---------------------------------------------------------------------- 5. device limits drive the env
 def test_device_limits_drive_the_hardware_envs_spaces_clamp_and_termination() -> None:
     small = PlantParams(arm_travel=1.0, current_max=4.0, stroke=0.3)
-    with ScriptedDevice(Device(DeviceConfig(test_commands=True, seed=0), small)) as d:
+    with ScriptedDevice(make_device(DeviceConfig(test_commands=True, seed=0), small)) as d:
         # Hanging: only the arm travel ends the episode.
         env = gym.make(rip_env.ENV_ID, backend="hardware", port=d.url, log_path=None,
                        obs_mode="sensors", task="hanging", **FAST)
@@ -290,7 +292,7 @@ def test_bridge_runs_through_the_telemetry_seq_wrap(control_dt: float, wrap_in: 
     with ScriptedDevice() as d0, _backend(d0) as b0:
         b0.reset(np.random.default_rng(0), UPRIGHT, 0.0)
         reset_samples = d0.device.seq
-    dev = Device(DeviceConfig(test_commands=True, seed=0))
+    dev = make_device(DeviceConfig(test_commands=True, seed=0))
     start = M32 - 5 if wrap_in == "reset" else M32 - 5 - reset_samples
     dev.seq = start
     with ScriptedDevice(dev) as d, HardwareBackend(control_dt, d.url, log_path=None, **FAST) as b:
@@ -346,7 +348,7 @@ def test_estop_is_a_fault_with_its_exception_log_row_and_flush(scripted: Scripte
 
 # ---------------------------------------------------------------------- 9. a second TCP client
 @pytest.fixture(scope="module")
-def emulator() -> Iterator[EmulatorProcess]:
+def emulator(device_core: str) -> Iterator[EmulatorProcess]:
     with emulator_process("--tcp", "0", "--test-commands", "--seed", "5", "--watchdog-ms", "500") as e:
         yield e
 

@@ -23,6 +23,8 @@ from rip_env.hardware.corpus import CATEGORIES, Case, corpus
 from rip_env.hardware.faults import EmulatorProcess, ScriptedDevice, emulator_process
 from rip_env.hardware.framing import MAX_ENCODED, StreamDecoder, encode_frame
 
+pytestmark = pytest.mark.usefixtures("device_core")
+
 UPRIGHT = np.array([0.0, 0.0, 0.02, 0.0])
 FAST = {"place": "emulator", "settle_time": 0.005, "timeout": 1.0}
 BATCH = 4
@@ -119,7 +121,7 @@ def test_bridge_survives_the_corpus_and_counts_it(cases: list[Case]) -> None:
 
 
 @pytest.fixture(scope="module")
-def emulator() -> Iterator[EmulatorProcess]:
+def emulator(device_core: str) -> Iterator[EmulatorProcess]:
     with emulator_process("--tcp", "0", "--test-commands", "--seed", "3", "--watchdog-ms", "500") as e:
         yield e
 

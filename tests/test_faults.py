@@ -32,13 +32,15 @@ from rip_env.hardware.errors import (
 )
 from rip_env.hardware.faults import EmulatorProcess, FaultProxy, emulator_process
 
+pytestmark = pytest.mark.usefixtures("device_core")
+
 UPRIGHT = np.array([0.0, 0.0, 0.02, 0.0])
 HANG_CHECK = 5.0
 """Seconds after which a fault that should raise within its timeout counts as a hang."""
 
 
 @pytest.fixture(scope="module")
-def emulator() -> Iterator[EmulatorProcess]:
+def emulator(device_core: str) -> Iterator[EmulatorProcess]:
     with emulator_process("--tcp", "0", "--test-commands", "--seed", "5", "--watchdog-ms", "500") as e:
         yield e
 

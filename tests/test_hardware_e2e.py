@@ -30,17 +30,19 @@ from rip_env.hardware.errors import ProtocolVersionError, UprightTimeoutError
 from rip_env.hardware.faults import EmulatorProcess, FaultProxy, emulator_process
 from rip_env.hardware.log import COLUMNS
 
+pytestmark = pytest.mark.usefixtures("device_core")
+
 FAST = {"place": "emulator", "settle_time": 0.02, "timeout": 1.0}
 
 
 @pytest.fixture(scope="module")
-def emulator() -> Iterator[EmulatorProcess]:
+def emulator(device_core: str) -> Iterator[EmulatorProcess]:
     with emulator_process("--tcp", "0", "--test-commands", "--seed", "7", "--watchdog-ms", "500") as e:
         yield e
 
 
 @pytest.fixture(scope="module")
-def plain_emulator() -> Iterator[EmulatorProcess]:
+def plain_emulator(device_core: str) -> Iterator[EmulatorProcess]:
     """An emulator as a real device behaves: no test commands."""
     with emulator_process("--tcp", "0", "--seed", "8", "--watchdog-ms", "500") as e:
         yield e

@@ -13,8 +13,11 @@ from rip_env.backends.sim import SimBackend
 from rip_env.errors import InvalidOptionError
 from rip_env.hardware import protocol as P
 from rip_env.hardware.emulator import Device, DeviceConfig
+from rip_env.hardware.faults import make_device
 from rip_env.hardware.framing import StreamDecoder, decode_frame, encode_frame
 from rip_env.params import PlantParams, SensorParams
+
+pytestmark = pytest.mark.usefixtures("device_core")
 
 
 def _telemetry(**kw: object) -> P.Telemetry:
@@ -131,7 +134,7 @@ def test_decoder_bounds_its_buffer_on_a_stream_without_delimiters() -> None:
 
 # ---------------------------------------------------------------------- device rules
 def _device(**kw: object) -> Device:
-    return Device(DeviceConfig(seed=3, **kw))  # type: ignore[arg-type]
+    return make_device(DeviceConfig(seed=3, **kw))  # type: ignore[arg-type]
 
 
 def _cmd(dev: Device, seq: int, current: float, mode: int = P.Mode.ENABLE, extension: float = 0.0) -> None:
@@ -272,7 +275,7 @@ def test_place_holds_the_pendulum_until_enable() -> None:
 def test_device_plant_is_the_simulated_backend() -> None:
     """Same commands, same seed: the device's encoder counts are SimBackend's measurements."""
     sensors = SensorParams()
-    dev = Device(DeviceConfig(seed=11, test_commands=True), sensors=sensors)
+    dev = make_device(DeviceConfig(seed=11, test_commands=True), sensors=sensors)
     x0 = (0.1, 0.0, 0.05, 0.0)
     ref = SimBackend(PlantParams(), sensors, 1e-3, 1e-3)
     rng = np.random.default_rng(123)
@@ -293,7 +296,7 @@ def test_device_plant_is_the_simulated_backend() -> None:
 
 def test_emulator_needs_encoders() -> None:
     with pytest.raises(InvalidOptionError, match="counts per revolution"):
-        Device(sensors=SensorParams.ideal())
+        make_device(sensors=SensorParams.ideal())
 
 
 def test_a_handshake_starts_a_new_host_session() -> None:

@@ -25,12 +25,14 @@ from rip_env.hardware.bridge import HardwareBackend
 from rip_env.hardware.errors import WatchdogTrippedError
 from rip_env.hardware.faults import EmulatorProcess, emulator_process
 
+pytestmark = pytest.mark.usefixtures("device_core")
+
 UPRIGHT = np.array([0.0, 0.0, 0.02, 0.0])
 STEPS, ATTEMPTS = 20, 3
 
 
 @pytest.fixture(scope="module")
-def emulator() -> Iterator[EmulatorProcess]:
+def emulator(device_core: str) -> Iterator[EmulatorProcess]:
     # the emulator's default watchdog (20 ms), unlike the other hardware tests
     with emulator_process("--tcp", "0", "--test-commands", "--seed", "9") as e:
         yield e

@@ -51,14 +51,48 @@ class EmulatorProcess:
 
 
 
+_core = "python"
+"""Device logic that ``emulator_process``, ``make_device`` and ``ScriptedDevice`` use."""
+
+
+def use_core(core: str) -> None:
+    """Select the device logic of the test helpers: "python" (``emulator.Device``) or "c"
+    (the firmware core, ``ccore.CDevice``); the emulator gets ``--core``."""
+    from rip_env.hardware.emulator import CORES
+
+    global _core
+    if core not in CORES:
+        raise InvalidOptionError(f"core: expected one of {', '.join(CORES)}, found {core!r}")
+    _core = core
+
+
+def current_core() -> str:
+    """The device logic selected by ``use_core`` ("python" unless changed)."""
+    return _core
+
+
+def make_device(config: Any = None, params: Any = None, sensors: Any = None) -> Any:
+    """A device of the selected core: ``emulator.Device`` or ``ccore.CDevice`` (same interface)."""
+    if _core == "c":
+        from rip_env.hardware.ccore import CDevice
+
+        return CDevice(config, params, sensors)
+    from rip_env.hardware.emulator import Device
+
+    return Device(config, params, sensors)
+
+
 @contextmanager
 def emulator_process(*args: str, ready_timeout: float = 60.0) -> Iterator[EmulatorProcess]:
-    """Run the emulator with command-line ``args`` for the duration of the ``with`` block.
+    """Run the emulator with command-line ``args`` for the duration of the ``with`` block
+    (with ``--core`` of ``use_core`` unless ``args`` name one).
 
     Raises ``TimeoutError`` if it does not print its READY line within ``ready_timeout`` [s].
     """
     from rip_env.hardware.emulator import READY
 
+    if "--core" not in args:
+        args = (*args, "--core", _core)
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
     p = subprocess.Popen(
         [sys.executable, "-m", "rip_env.hardware.emulator", *args],
@@ -362,13 +396,14 @@ class ScriptedDevice:
     Parameters
     ----------
     device
-        The firmware (default: ``Device(DeviceConfig(test_commands=True, seed=0))``).
+        The firmware (default: ``make_device(DeviceConfig(test_commands=True, seed=0))``, the
+        core of ``use_core``).
     """
 
     def __init__(self, device: Any = None, *, telemetry: Any = None, hello: Any = None) -> None:
-        from rip_env.hardware.emulator import Device, DeviceConfig
+        from rip_env.hardware.emulator import DeviceConfig
 
-        self.device = device if device is not None else Device(DeviceConfig(test_commands=True, seed=0))
+        self.device = device if device is not None else make_device(DeviceConfig(test_commands=True, seed=0))
         self.device.outbox.clear()
         self.telemetry_hook = telemetry
         self.hello_hook = hello
