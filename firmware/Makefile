@@ -6,7 +6,7 @@ CROSS ?= arm-none-eabi-
 WARN = -std=c99 -Wall -Wextra -Werror -pedantic -Wshadow -Wconversion -Wno-sign-conversion
 CORE_SRC = src/rip_core.c src/rip_framing.c
 BSP_DIR = bsp/nucleo_f446re
-BSP_SRC = $(BSP_DIR)/startup.c $(BSP_DIR)/board.c $(BSP_DIR)/main.c
+BSP_SRC = $(BSP_DIR)/startup.c $(BSP_DIR)/board.c $(BSP_DIR)/main.c src/rip_tick.c
 HDRS = include/rip_core.h include/rip_hal.h $(BSP_DIR)/stm32f446.h
 OUT = build
 
