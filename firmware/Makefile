@@ -15,9 +15,10 @@ all: host cross
 
 host: $(OUT)/host/librip_core.so
 
-$(OUT)/host/librip_core.so: $(CORE_SRC) include/rip_core.h
+# src/host/: host-only helpers (the timing loop of benchmarks/perf_firmware.py).
+$(OUT)/host/librip_core.so: $(CORE_SRC) src/host/rip_bench.c include/rip_core.h
 	@mkdir -p $(dir $@)
-	$(CC) $(WARN) -O2 -fPIC -shared -Iinclude -o $@ $(CORE_SRC) -lm
+	$(CC) $(WARN) -O2 -fPIC -shared -Iinclude -o $@ $(CORE_SRC) src/host/rip_bench.c -lm
 
 MCU = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 cross: $(OUT)/cross/rip_nucleo_f446re.elf

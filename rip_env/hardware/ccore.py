@@ -107,7 +107,8 @@ def _stale() -> bool:
     if not LIBRARY.exists():
         return True
     built = LIBRARY.stat().st_mtime
-    sources = [*FIRMWARE_DIR.glob("src/*.c"), *FIRMWARE_DIR.glob("include/*.h"), FIRMWARE_DIR / "Makefile"]
+    sources = [FIRMWARE_DIR / f for f in ("src/rip_core.c", "src/rip_framing.c", "src/host/rip_bench.c",
+                                          "include/rip_core.h", "Makefile")]
     return any(s.stat().st_mtime > built for s in sources)
 
 
@@ -154,6 +155,7 @@ def load() -> C.CDLL:
             ("rip_decoder_feed", [vp, C.c_char_p, sz, _PAYLOAD_FN, vp], None),
             ("rip_frame_encode", [C.c_char_p, sz, u8p], sz),
             ("rip_crc32", [C.c_char_p, sz], C.c_uint32),
+            ("rip_bench_samples", [C.POINTER(_Config), C.POINTER(C.c_uint64), sz], C.c_int),
         ]:
             f = getattr(lib, name)
             f.argtypes, f.restype = args, res
@@ -269,6 +271,7 @@ class CDevice:
         ident = self.config.device_id.encode()[:16].ljust(16, b"\0")
         cfg.device_id[:] = list(ident)
         cfg.boot_id = C.cast(self._boot_cb, C.c_void_p)
+        self._cfg = cfg
         if self._lib.rip_core_init(self._p, C.byref(cfg), float(self.last.extension)) != 0:
             raise InvalidOptionError(f"C core: refused the configuration {self.config!r} / {self.params!r}")
 
