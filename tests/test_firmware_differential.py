@@ -111,7 +111,7 @@ def _feed(decoder: object, device: object, data: bytes, cuts: list[int], now: fl
         for p in decoder.feed(data[pos:cut]):  # type: ignore[attr-defined]
             device.handle(p, now)  # type: ignore[attr-defined]
         pos = max(pos, cut)
-    c = decoder.counters  # type: ignore[attr-defined]
+    # The same object read again, as the emulator's _service does: counters must be live.
     device.bad_bytes(c.cobs_errors + c.crc_errors + c.oversize - before)  # type: ignore[attr-defined]
 
 

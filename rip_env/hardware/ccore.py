@@ -185,6 +185,33 @@ def encode_frame(payload: bytes) -> bytes:
     return bytes(out[:n])
 
 
+class _LiveCounters:
+    """``DecoderCounters`` read live from the C decoder's struct (equal to a ``DecoderCounters``
+    with the same four counts)."""
+
+    def __init__(self, raw: _DecoderCounters) -> None:
+        self._raw = raw
+
+    frames = property(lambda self: int(self._raw.frames))
+    cobs_errors = property(lambda self: int(self._raw.cobs_errors))
+    crc_errors = property(lambda self: int(self._raw.crc_errors))
+    oversize = property(lambda self: int(self._raw.oversize))
+
+    def snapshot(self) -> DecoderCounters:
+        """The counts now, as a ``DecoderCounters``."""
+        return DecoderCounters(self.frames, self.cobs_errors, self.crc_errors, self.oversize)
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, _LiveCounters):
+            other = other.snapshot()
+        return self.snapshot() == other
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"live {self.snapshot()!r}"
+
+
 class CStreamDecoder:
     """``framing.StreamDecoder`` in C: ``feed`` returns the CRC-checked payloads; ``counters``."""
 
@@ -197,10 +224,10 @@ class CStreamDecoder:
         self._cb = _PAYLOAD_FN(lambda _ctx, p, n: got.append(C.string_at(p, n)))
 
     @property
-    def counters(self) -> DecoderCounters:
-        """What was accepted and dropped since the decoder was made."""
-        c = self._d.counters
-        return DecoderCounters(c.frames, c.cobs_errors, c.crc_errors, c.oversize)
+    def counters(self) -> _LiveCounters:
+        """What was accepted and dropped since the decoder was made: a live view, like
+        ``StreamDecoder.counters`` (read before and after ``feed`` to see what it dropped)."""
+        return _LiveCounters(self._d.counters)
 
     @property
     def pending(self) -> int:
