@@ -284,11 +284,18 @@ class CommissioningPipeline(PerEnvAgent):
             "relative_spread": spread,
             "last_verdict": None if verdict is None else {"ok": bool(verdict.ok), "reason": verdict.reason},
         }
+        # frictions that came out negative are clipped at 0, as the gain's design does (a
+        # negative friction is not physical); fit.windows keeps the raw estimates
+        def model(s: NDArray[np.float64]) -> list[float]:
+            out = np.asarray(s, dtype=np.float64).copy()
+            out[3:] = np.maximum(out[3:], 0.0)
+            return out.tolist()
+
         return {
-            "sigma": (sig_up if sig_up is not None else self.identified).tolist(),
+            "sigma": model(sig_up if sig_up is not None else self.identified),
             "extension": float(tuner._d_design),
-            "sigma_hanging": self.identified.tolist(),
-            "sigma_upright": None if sig_up is None else sig_up.tolist(),
+            "sigma_hanging": model(self.identified),
+            "sigma_upright": None if sig_up is None else model(sig_up),
             "fixed": list(tuner.fixed),
             "gain": tuner.gain.tolist(),
             "fit": fit,

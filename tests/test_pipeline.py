@@ -94,7 +94,9 @@ def test_hanging_to_balanced_on_a_mismatched_plant():
     assert abs(math.remainder(float(info["state"][2]), 2 * math.pi)) < 0.1
     assert agent.commissioned
     s = agent.summary()
-    assert s["sigma_hanging"] == agent.identified.tolist() and len(s["gain"]) == 4
+    clipped = agent.identified.copy()
+    clipped[3:] = np.maximum(clipped[3:], 0.0)
+    assert s["sigma_hanging"] == clipped.tolist() and len(s["gain"]) == 4
     assert set(s["durations"]) >= {"identify", "swing_up", "upright_window"}
     # the balance holds σ1, σ6 at the values identified hanging, not the nominal ones
     assert agent.sigma_hat[0] == pytest.approx(agent.identified[0], rel=1e-12)

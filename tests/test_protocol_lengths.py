@@ -22,6 +22,7 @@ VALID: dict[str, bytes] = {
     "hello": P.pack_hello(HELLO),
     "telemetry": P.pack_telemetry(TELEMETRY),
     "command": P.pack_command(P.Command(1, 0, 0.5, 0.1, P.Mode.ENABLE)),
+    "busy": P.pack_busy(P.Busy(P.MAGIC, 1, 1, b"rip-emulator".ljust(16, b"\0"))),
     "emulator": P.pack_emulator(P.EmulatorCommand(P.EmulatorOp.PLACE, (0.0, 0.0, 0.1, 0.0), 0.2)),
 }
 

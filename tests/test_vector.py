@@ -105,8 +105,8 @@ def test_vector_env_equals_single_envs_with_autoreset(task: str) -> None:
     # short horizon truncates them, so both autoreset paths run (swingup: the hanging start
     # with its four draws, in the batch kernel).
     steps, horizon = (900, 250) if task == "balance" else (1200, 400)
-    vec = _make_vec(extension=EXTENSIONS, max_episode_steps=horizon, task=task)
-    singles = [gym.make(ENV_ID, extension=e, max_episode_steps=horizon, task=task)
+    vec = _make_vec(extension=EXTENSIONS, episode_seconds=horizon * 1e-3, task=task)
+    singles = [gym.make(ENV_ID, extension=e, episode_seconds=horizon * 1e-3, task=task)
                for e in EXTENSIONS]
     actions = np.random.default_rng(1).uniform(-0.2, 0.2, size=(steps, N, 1)).astype(np.float32)
     scale = 1.0 if task == "balance" else 2.0
@@ -134,8 +134,8 @@ def test_per_env_reset_options_match_single_envs() -> None:
          "state": states[k], "randomize": {"arm_coulomb": (0.0, 0.1)}}
         for k in range(N)
     ]
-    vec = _make_vec(max_episode_steps=80)
-    singles = [gym.make(ENV_ID, max_episode_steps=80) for _ in range(N)]
+    vec = _make_vec(episode_seconds=0.08)
+    singles = [gym.make(ENV_ID, episode_seconds=0.08) for _ in range(N)]
     actions = np.random.default_rng(2).uniform(-1, 1, size=(200, N, 1))
     _run_against_singles(vec, singles, 11, options, single_options, actions)
 
@@ -161,9 +161,9 @@ def test_batched_autoreset_matches_single_envs_hanging_and_delayed(task: str) ->
     from rip_env.params import SensorParams
 
     kwargs: dict[str, Any] = {"task": task, "sensors": SensorParams(delay_samples=1)}
-    vec = _make_vec(extension=EXTENSIONS, max_episode_steps=30, **kwargs)
+    vec = _make_vec(extension=EXTENSIONS, episode_seconds=0.03, **kwargs)
     assert vec._fast_reset.tolist() == [True, True, True, False]
-    singles = [gym.make(ENV_ID, extension=e, max_episode_steps=30, **kwargs) for e in EXTENSIONS]
+    singles = [gym.make(ENV_ID, extension=e, episode_seconds=0.03, **kwargs) for e in EXTENSIONS]
     actions = np.random.default_rng(4).uniform(-0.5, 0.5, size=(100, N, 1))
     n_term, n_trunc = _run_against_singles(vec, singles, 3, None, [None] * N, actions)
     assert n_trunc >= 3 * N
@@ -178,8 +178,8 @@ def test_vector_env_equals_gymnasium_sync_vector_env(kwargs: dict[str, Any]) -> 
     # Gymnasium's SyncVectorEnv over single envs is an independent implementation of the
     # seeding (s + k), the NEXT_STEP autoreset and the info batching.
     horizon, steps = 60, 250
-    vec = _make_vec(max_episode_steps=horizon, **kwargs)
-    sync = gym.make_vec(ENV_ID, num_envs=N, vectorization_mode="sync", max_episode_steps=horizon,
+    vec = _make_vec(episode_seconds=horizon * 1e-3, **kwargs)
+    sync = gym.make_vec(ENV_ID, num_envs=N, vectorization_mode="sync", episode_seconds=horizon * 1e-3,
                         **kwargs)
     assert sync.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
     o1, i1 = vec.reset(seed=3)
@@ -200,8 +200,8 @@ def test_vector_env_equals_gymnasium_sync_vector_env(kwargs: dict[str, Any]) -> 
 
 
 def test_parallel_kernel_gives_the_same_results() -> None:
-    vec_s = _make_vec(num_envs=8, max_episode_steps=50)
-    vec_p = _make_vec(num_envs=8, max_episode_steps=50, parallel=True)
+    vec_s = _make_vec(num_envs=8, episode_seconds=0.05)
+    vec_p = _make_vec(num_envs=8, episode_seconds=0.05, parallel=True)
     o1, _ = vec_s.reset(seed=9)
     o2, _ = vec_p.reset(seed=9)
     np.testing.assert_array_equal(o1, o2)
@@ -222,7 +222,7 @@ def test_a_copy_draws_from_its_own_generators(how: str) -> None:
     import copy
     import pickle
 
-    vec = _make_vec(num_envs=4, max_episode_steps=40)
+    vec = _make_vec(num_envs=4, episode_seconds=0.04)
     vec.reset(seed=3)
     rng = np.random.default_rng(1)
     for _ in range(30):
