@@ -5,7 +5,7 @@ starts from *its* parameters rather than the nominal ones:
 
 - ``sigma`` (6,): the model to design from, σ = [σ1 A s², σ2 A s², σ3 A s²/m, σ4 A s, σ5 A s,
   σ6 A] at the extension ``extension`` [m] (the upright estimate where one was made, else the
-  hanging identification);
+  hanging identification; frictions clipped at 0, as the gain's design does);
 - ``sigma_hanging`` (6,) and ``sigma_upright`` (6,) or null: the estimates of each stage;
 - ``fixed``: the indices of σ that the self-tuning agent holds at these identified values
   (σ1 and σ6 by default, as the paper's section 7, but from *this* rig);
