@@ -31,6 +31,8 @@ from typing import Any
 
 from rip_env.hardware.errors import HardwareError
 
+LINK_WARN = 0.01
+"""Share of late commands and skipped frames above which the CLI warns that the estimate is suspect."""
 WARM_UP_SECONDS = 12.0
 """Simulated time [s] the pipeline runs before the device is enabled: long enough on the nominal
 plant to pass through identification, swing-up, catch and an upright window."""
@@ -49,6 +51,15 @@ class CommissionResult:
     """(device time [s], phase) at every phase change."""
     rig: Any = None
     """The ``agents.rig.Rig`` written (None when not completed)."""
+    link: dict[str, int] = field(default_factory=dict)
+    """The link counters at the end (``info["link"]``)."""
+
+    @property
+    def link_quality(self) -> float:
+        """Fraction of the run's samples with a late command or a skipped frame: the agents
+        assume one control period between samples, so the identification is only as good as
+        this is small."""
+        return (self.link.get("late_commands", 0) + self.link.get("skipped", 0)) / max(self.steps, 1)
 
 
 def _device_identity(backend: Any) -> dict[str, Any]:
@@ -133,6 +144,7 @@ def commission(
         res.wall_s = time.perf_counter() - t0
         res.device_s = float(info.get("time", 0.0))
         device = _device_identity(backend)
+        res.link = dict(info.get("link", {}))
         env.close()
     if res.completed:
         s = agent.summary()
@@ -172,6 +184,10 @@ def main(argv: list[str] | None = None) -> int:
                      log_path=None if a.log == "none" else a.log, backend_kwargs=backend_kwargs)
     for t, ph in res.phases:
         print(f"{t:8.3f} s  {ph}")
+    if res.link_quality > LINK_WARN:
+        print(f"warning: {100 * res.link_quality:.1f} % of the samples had a late command or a skipped frame; "
+              "the identification assumes one control period between samples: rerun on a quieter host "
+              "before trusting the rig file", file=sys.stderr)
     if not res.completed:
         print(f"commissioning did not complete: {res.reason}", file=sys.stderr)
         return 1
