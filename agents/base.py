@@ -13,6 +13,7 @@ Observation layouts (``rip_env.env``):
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -132,3 +133,38 @@ class PerEnvAgent:
         for j in range(n):
             out[j, 0] = self._peer(j)._step_one(batch[j])
         return (out[0] if single else out), state
+
+
+class AngleReader:
+    """The measured angles and extension of one observation, with one NaN policy, for the
+    agents that feed back on them (``FixedLQR``, ``OracleLQR``, ``SwingUpFixedLQR``).
+
+    The subclass sets ``obs_mode``, ``nan_policy`` (``"raise"`` or ``"hold"``) and resets
+    ``_last = (0.0, 0.0)`` and ``_held = False`` with each episode.
+    """
+
+    obs_mode: str
+    nan_policy: str
+    _last: tuple[float, float]
+    _held: bool
+    """Whether the last sample's angles were held (non-finite under ``nan_policy="hold"``)."""
+
+    def _angles(self, o: NDArray[np.float64]) -> tuple[float, float, float]:
+        """(θ1 rad, θ2 rad, d m) of ``o``; non-finite angles raise ``InvalidObservationError``
+        or, with ``nan_policy="hold"``, are replaced by the last finite ones."""
+        if self.obs_mode == "state":
+            th1, th2, d = float(o[0]), float(o[2]), float(o[4])
+        else:
+            th1, th2, d = float(o[0]), float(o[1]), float(o[3])
+        if not (math.isfinite(th1) and math.isfinite(th2)):
+            if self.nan_policy == "raise":
+                raise InvalidObservationError(
+                    f"observation: expected finite angles θ1, θ2, found {th1!r}, {th2!r} "
+                    "(pass nan_policy='hold' to reuse the last finite sample)"
+                )
+            th1, th2 = self._last
+            self._held = True
+        else:
+            self._last = (th1, th2)
+            self._held = False
+        return th1, th2, d

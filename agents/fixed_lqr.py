@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from agents import filters, state_estimator
-from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
+from agents.base import AngleReader, PerEnvAgent, check_obs_mode
 from agents import filters, observer, state_estimator
 from agents.lqr import lqr, sampled_lqr
 from agents.observer import (
@@ -103,7 +103,7 @@ def _entry_points(stamp: str):  # type: ignore[no-untyped-def]
 kalman_feedback_step = _entry_points(source_stamp(observer, state_estimator, filters))
 
 
-class FixedLQR(PerEnvAgent):
+class FixedLQR(AngleReader, PerEnvAgent):
     """Fixed-gain LQR on estimated state.
 
     Parameters
@@ -197,24 +197,6 @@ class FixedLQR(PerEnvAgent):
                 self._held, self._switch, self.i_max,
             )
         return feedback_step(est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
-
-    def _angles(self, o: NDArray[np.float64]) -> tuple[float, float, float]:
-        if self.obs_mode == "state":
-            th1, th2, d = float(o[0]), float(o[2]), float(o[4])
-        else:
-            th1, th2, d = float(o[0]), float(o[1]), float(o[3])
-        if not (math.isfinite(th1) and math.isfinite(th2)):
-            if self.nan_policy == "raise":
-                raise InvalidObservationError(
-                    f"observation: expected finite angles θ1, θ2, found {th1!r}, {th2!r} "
-                    "(pass nan_policy='hold' to reuse the last finite sample)"
-                )
-            th1, th2 = self._last
-            self._held = True
-        else:
-            self._last = (th1, th2)
-            self._held = False
-        return th1, th2, d
 
     def _step_one(self, o: NDArray[np.float64]) -> float:
         th1, th2, _ = self._angles(o)

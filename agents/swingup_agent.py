@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from agents.balance_stage import BalanceConfig, BalanceStage
-from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
+from agents.base import AngleReader, PerEnvAgent, check_obs_mode
 from agents.fixed_lqr import design_gain
 from agents.state_estimator import StateEstimator
 from agents.supervisor import PhaseGraph
@@ -49,7 +49,7 @@ GRAPH = PhaseGraph(START, {"swing_up": ("in_catch_region",), "balance": ("missed
 """The phase graph, checked when the module is imported (``agents.supervisor``)."""
 
 
-class SwingUpFixedLQR(PerEnvAgent):
+class SwingUpFixedLQR(AngleReader, PerEnvAgent):
     """Swing-up, catch, fixed-gain balance, fall-back (module docstring).
 
     Parameters
@@ -155,6 +155,7 @@ class SwingUpFixedLQR(PerEnvAgent):
         self.balance.reset()
         self._phase = START
         self._last = (0.0, 0.0)
+        self._held = False
         self.samples = 0
         """Samples since the reset."""
         self.events: list[tuple[int, str, str]] = []
@@ -169,22 +170,6 @@ class SwingUpFixedLQR(PerEnvAgent):
     def gain(self) -> NDArray[np.float64]:
         """F (4,) of the balance stage."""
         return self.balance.gain
-
-    def _angles(self, o: NDArray[np.float64]) -> tuple[float, float, float]:
-        if self.obs_mode == "state":
-            th1, th2, d = float(o[0]), float(o[2]), float(o[4])
-        else:
-            th1, th2, d = float(o[0]), float(o[1]), float(o[3])
-        if not (math.isfinite(th1) and math.isfinite(th2)):
-            if self.nan_policy == "raise":
-                raise InvalidObservationError(
-                    f"observation: expected finite angles θ1, θ2, found {th1!r}, {th2!r} "
-                    "(pass nan_policy='hold' to reuse the last finite sample)"
-                )
-            th1, th2 = self._last
-        else:
-            self._last = (th1, th2)
-        return th1, th2, d
 
     def _step_one(self, o: NDArray[np.float64]) -> float:
         th1, th2, d = self._angles(o)
