@@ -32,8 +32,11 @@ def test_commission_then_deploy_on_a_non_nominal_emulated_rig(tmp_path: Path) ->
     plant = tmp_path / "plant.json"
     plant.write_text(json.dumps(PLANT))
     rig_file = tmp_path / "rig.json"
-    # a 500 ms watchdog: a loaded CI machine stalls for more than the 20 ms default
-    with emulator_process("--tcp", "0", "--test-commands", "--watchdog-ms", "500", "--seed", "1",
+    # Lockstep: on a loaded CI machine the real-time emulator missed 77 % of its samples and
+    # the swing-up never caught in 120 s; the physics of commissioning is what is tested here
+    # (real-time behaviour has its own tests). A 500 ms watchdog: a loaded machine stalls for
+    # more than the 20 ms default outside the lockstep phases too.
+    with emulator_process("--tcp", "0", "--test-commands", "--lockstep", "--watchdog-ms", "500", "--seed", "1",
                           "--plant", str(plant)) as emu:
         res = commission(emu.url, seconds=120.0, place="emulator", log_path=None, backend_kwargs={"timeout": 1.0})
         assert res.completed, res.reason

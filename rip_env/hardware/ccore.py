@@ -339,6 +339,11 @@ class CDevice:
         return bool(self._core.enabled)
 
     @property
+    def answered(self) -> bool:
+        """A command answering the last telemetry has arrived (cleared by ``tick``)."""
+        return bool(self._core.answered)
+
+    @property
     def held(self) -> tuple[np.ndarray, float] | None:
         """The placed state while the plant is held (test only), else None."""
         if not self._core.held:

@@ -346,6 +346,11 @@ class Device:
         """The telemetry of the last ``tick`` left at host-clock time ``now`` [s]."""
         self._sent_at = now
 
+    @property
+    def answered(self) -> bool:
+        """A command answering the last telemetry has arrived (cleared by ``tick``)."""
+        return self._answered
+
 
 class _Link:
     """The emulator's side of one transport: a pty master or a TCP listener with one client."""
@@ -512,12 +517,22 @@ class Emulator:
         port: int = 0,
         spin: float = 2e-4,
         decoder: Any = None,
+        lockstep: bool = False,
     ) -> None:
-        """``decoder``: the stream decoder of the device's core (default ``StreamDecoder``)."""
+        """``decoder``: the stream decoder of the device's core (default ``StreamDecoder``).
+
+        ``lockstep`` (TESTS ONLY): while the host answers every telemetry frame, the next
+        sample runs as soon as the answer arrives instead of on the wall clock, so the plant
+        sees no late commands however loaded the machine is (device time then runs ahead of,
+        or behind, wall time). A sample whose answer does not come within the watchdog
+        timeout [wall s] drops back to the real-time schedule, where the watchdog trips as
+        usual: a silent host still gets its motor switched off, one timeout later.
+        """
         self.device = device
         self.link = _Link(link, port)
         self.url = self.link.url
         self.spin = float(spin)
+        self.lockstep = bool(lockstep)
         self.decoder = decoder if decoder is not None else StreamDecoder()
         self._stop = False
         self.samples = 0
@@ -549,14 +564,20 @@ class Emulator:
         start = time.perf_counter()
         deadline = start
         end = math.inf if seconds is None else start + seconds
+        locked = False
         while not self._stop:
             deadline += period
-            while True:
-                now = time.perf_counter()
-                remaining = deadline - now
-                if remaining <= 0.0:
-                    break
-                self._service(remaining - self.spin if remaining > self.spin else 0.0)
+            if locked:
+                # The schedule restarts from the answer (or from giving up on it).
+                locked = self._await_answer(self.device.config.watchdog_timeout)
+                deadline = now = time.perf_counter()
+            if not locked:
+                while True:
+                    now = time.perf_counter()
+                    remaining = deadline - now
+                    if remaining <= 0.0:
+                        break
+                    self._service(remaining - self.spin if remaining > self.spin else 0.0)
             lateness = now - deadline
             if lateness > 5 * period:
                 # Suspended or starved far beyond a sample: restart the schedule from now rather
@@ -568,12 +589,23 @@ class Emulator:
             for hello in self.device.outbox:
                 self.link.send(encode_frame(hello), self.device)
             self.device.outbox.clear()
+            locked = self.lockstep and self.device.answered
             frame = encode_frame(self.device.tick(late=lateness > 0.5 * period))
             self.link.send(frame, self.device)
             self.device.sent(time.perf_counter())
             self.samples += 1
             if now >= end:
                 break
+
+    def _await_answer(self, limit: float) -> bool:
+        """Serve the link until the host answers the last telemetry or ``limit`` [s] passes."""
+        give_up = time.perf_counter() + limit
+        while not self.device.answered:
+            remaining = give_up - time.perf_counter()
+            if remaining <= 0.0 or self._stop:
+                return False
+            self._service(remaining)
+        return True
 
     def close(self) -> None:
         self.link.close()
@@ -602,6 +634,10 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="TESTS ONLY: announce another protocol version")
     ap.add_argument("--realtime", action="store_true",
                     help="run under SCHED_FIFO (needs root or CAP_SYS_NICE; see rip_env.hardware.realtime)")
+    ap.add_argument("--lockstep", action="store_true",
+                    help="TESTS ONLY: run the next sample as soon as the host answers the last one "
+                         "(no late commands on a loaded machine); a host silent for the watchdog "
+                         "timeout drops back to real time, where the watchdog trips")
     ap.add_argument("--seconds", type=float, default=None, help="exit after this long")
     ap.add_argument("--core", default="python", metavar="{python,c}",
                     help="device logic: 'python' (Device, the default) or 'c' (the firmware core "
@@ -667,7 +703,8 @@ def main(argv: list[str] | None = None) -> int:
         device = Device(config, params)
     if a.realtime:
         request_realtime()
-    emu = Emulator(device, "pty" if a.pty else "tcp", a.tcp or 0, spin=a.spin_us * 1e-6, decoder=decoder)
+    emu = Emulator(device, "pty" if a.pty else "tcp", a.tcp or 0, spin=a.spin_us * 1e-6, decoder=decoder,
+                   lockstep=a.lockstep)
     signal.signal(signal.SIGTERM, lambda *_: emu.stop())
     signal.signal(signal.SIGINT, lambda *_: emu.stop())
     signal.signal(signal.SIGUSR1, lambda *_: device.press_estop())
