@@ -202,11 +202,6 @@ class _Hang(Exception):
     """The bridge kept reading long past its deadline."""
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known bug (reported, not fixed here: bridge.py is outside this test-only change): "
-    "HardwareBackend._receive raises DeviceTimeoutError only when a read returns no bytes, so "
-    "a link that never goes quiet (line noise, a device stuck re-sending a stale frame) but "
-    "never delivers a new telemetry frame keeps the step waiting forever"))
 @pytest.mark.parametrize("babble", ["line-noise", "stale-frame"])
 def test_babbling_device_without_new_telemetry_raises_at_the_timeout(
     virtual: tuple[VirtualClock, list[VirtualLink]], babble: str
@@ -214,10 +209,21 @@ def test_babbling_device_without_new_telemetry_raises_at_the_timeout(
     clock, links = virtual
     b = _backend(1e-3, 0.05)
     try:
+        link = links[-1]
+        delivered: list[bytes] = []
+        real_read = link.read
+
+        def recording_read(timeout: float) -> bytes:
+            data = real_read(timeout)
+            delivered.append(data)
+            return data
+
+        link.read = recording_read  # type: ignore[method-assign]
         for _ in range(10):
             b.step(0.0, 0.0)
-        link = links[-1]
-        stale = encode_frame(link.device.tick())  # a frame the host has already seen (a duplicate)
+        # the last telemetry frame the host received: from now on only its duplicate arrives
+        frames = [f for f in StreamDecoder().feed(b"".join(delivered)) if type(P.parse(f)) is P.Telemetry]
+        stale = encode_frame(frames[-1])
         reads = 0
 
         def read(timeout: float) -> bytes:

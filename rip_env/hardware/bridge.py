@@ -51,7 +51,7 @@ import tempfile
 import time
 from collections import deque
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
@@ -435,11 +435,7 @@ class HardwareBackend:
                 data = tx.read(remaining)
             if not data:
                 if remaining <= 0.0:
-                    c.timeouts += 1
-                    raise DeviceTimeoutError(
-                        f"{self.port}: expected telemetry within {self.timeout} s, found none "
-                        f"(last seq {self._last.seq if self._last else None})"
-                    )
+                    self._timed_out("none")
                 continue
             arrival = time.perf_counter()
             newest: P.Telemetry | None = None
@@ -500,6 +496,16 @@ class HardwareBackend:
                 self._device_counters(newest)
                 self._clock(newest, arrival)
                 return newest if trip is None else trip
+            if arrival >= deadline:
+                # Bytes keep coming (line noise, a stale frame re-sent) but no new sample.
+                self._timed_out("bytes but no new telemetry frame")
+
+    def _timed_out(self, found: str) -> NoReturn:
+        self.counters.timeouts += 1
+        raise DeviceTimeoutError(
+            f"{self.port}: expected telemetry within {self.timeout} s, found {found} "
+            f"(last seq {self._last.seq if self._last else None})"
+        )
 
     def _clock(self, t: P.Telemetry, arrival: float) -> None:
         """Update the host-clock offset of the device clock and when the next frame is due."""
