@@ -3,7 +3,7 @@
     u_e(t) = a · {sin(πt) + sin(2πt) + sin(4πt) + sin(8πt)}   [A],   a = 2 A in the paper,
 
 added to the control signal during estimation windows: a balanced pendulum alone carries too
-little information to identify σ (section 5). Its peak is about 7.5 A for a = 2. NOTES.md: on a
+little information to identify σ (section 5). Its peak is 2.494·a (5.0 A for a = 2; `tests/test_excitation.py`). NOTES.md: on a
 lengthened pendulum under the old gain the full excitation topples it, so the amplitude is
 supervised:
 
@@ -34,7 +34,7 @@ class ExcitationConfig:
     """Amplitude and safety bounds of the supervised excitation (units in the field docs)."""
 
     amplitude: float = 2.0
-    """a [A] of (20); the peak of the sum is about 3.7·a."""
+    """a [A] of (20); the peak of the sum is 2.494·a."""
     ramp_rate: float = 4.0
     """Fade-in/out and recovery rate of the amplitude [A/s]."""
     theta2_soft: float = 0.06

@@ -53,8 +53,7 @@ def test_bracket_starts_at_zero_and_repeats_every_two_seconds() -> None:
     assert multisine(0.0) == 0.0
     np.testing.assert_allclose([multisine(x + 2.0) for x in t], u, rtol=0, atol=1e-12)
     # The peak of the bracket is 2.4943 (at t ≈ 0.0865 s; numpy on a 1 µs grid of the formula),
-    # so (20) with a = 2 A peaks near 5.0 A. (The docstrings of agents/excitation.py and
-    # docs/agents.md say 3.7·a and 7.5 A; reported, not changed by this test-only commit.)
+    # so (20) with a = 2 A peaks near 5.0 A, as agents/excitation.py and docs/agents.md say.
     fine = np.linspace(0.0, 2.0, 2_000_001)
     formula = sum(np.sin(w * fine) for w in PAPER_OMEGAS)
     assert np.abs(u).max() == pytest.approx(np.abs(formula).max(), abs=5e-3)
