@@ -18,9 +18,9 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents import filters, state_estimator
+from agents import filters, state_estimator, validate
 from agents.state_estimator import StateEstimator, estimator_step
-from agents.swingup import EV_MISSED, EV_NONE, checked_real
+from agents.swingup import EV_MISSED, EV_NONE
 from rip_env.errors import InvalidOptionError
 from rip_env.jitcache import source_stamp
 
@@ -37,7 +37,7 @@ class BalanceConfig:
     """|θ2| [rad] from upright beyond which the catch counts as missed (raises ``missed``)."""
 
     def __post_init__(self) -> None:
-        checked_real("BalanceConfig.miss_theta2", self.miss_theta2, low=0.0, low_open=True, high=math.pi)
+        validate.real("BalanceConfig.miss_theta2", self.miss_theta2, lo=0.0, lo_open=True, hi=math.pi)
 
 
 def _entry_points(stamp: str) -> Any:
@@ -88,7 +88,8 @@ class BalanceStage:
         self.config = config
         self.cfg = np.zeros(N_BALANCE_CFG)
         self.cfg[B_GAIN:B_GAIN + 4] = f
-        self.cfg[B_IMAX] = checked_real("i_max", i_max, low=0.0, low_open=True)
+        validate.positive("i_max", i_max, "A")
+        self.cfg[B_IMAX] = float(i_max)
         self.cfg[B_MISS] = config.miss_theta2
         self.st = np.zeros(1)
 

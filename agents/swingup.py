@@ -70,7 +70,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents import filters, state_estimator
+from agents import filters, state_estimator, validate
 from agents.state_estimator import StateEstimator, estimator_step
 from rip_env import params as params_module
 from rip_env.errors import InvalidOptionError, InvalidParameterError
@@ -94,18 +94,6 @@ N_CFG = N_COEFFS + 14
 # Layout of the stage's state vector: [event, E2 (last sample), E_gap, θ̈1_ref].
 S_EVENT, S_ENERGY, S_GAP, S_ACCEL = range(4)
 N_STATE = 4
-
-
-def checked_real(name: str, v: Any, *, low: float, low_open: bool, high: float = math.inf) -> float:
-    """``v`` as a float if it is a real number in the interval, else ``InvalidOptionError``."""
-    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-        raise InvalidOptionError(f"{name}: expected a finite real number, found {v!r}")
-    ok = (v > low if low_open else v >= low) and v <= high
-    if not ok:
-        lo = f"> {low}" if low_open else f">= {low}"
-        hi = "" if high == math.inf else f" and <= {high}"
-        raise InvalidOptionError(f"{name}: expected a number {lo}{hi}, found {v!r}")
-    return float(v)
 
 
 @dataclass(frozen=True)
@@ -143,24 +131,24 @@ class SwingUpConfig:
     """Catch window |E2| ≤ catch_energy·E_gap (E_gap = 2σ3g at the measured extension)."""
 
     def __post_init__(self) -> None:
-        checked_real("SwingUpConfig.pump_swing", self.pump_swing, low=0.0, low_open=True, high=math.pi)
-        checked_real("SwingUpConfig.pump_rate", self.pump_rate, low=0.0, low_open=True)
-        checked_real("SwingUpConfig.pump_min", self.pump_min, low=0.0, low_open=True, high=1.0)
-        checked_real("SwingUpConfig.energy_gain", self.energy_gain, low=0.0, low_open=True)
-        checked_real("SwingUpConfig.energy_target", self.energy_target, low=-0.5, low_open=False, high=0.5)
-        checked_real("SwingUpConfig.arm_kp", self.arm_kp, low=0.0, low_open=False)
-        checked_real("SwingUpConfig.arm_kd", self.arm_kd, low=0.0, low_open=False)
-        checked_real("SwingUpConfig.arm_soft", self.arm_soft, low=0.0, low_open=False)
-        checked_real("SwingUpConfig.arm_hard", self.arm_hard, low=0.0, low_open=True)
+        validate.real("SwingUpConfig.pump_swing", self.pump_swing, lo=0.0, lo_open=True, hi=math.pi)
+        validate.real("SwingUpConfig.pump_rate", self.pump_rate, lo=0.0, lo_open=True)
+        validate.real("SwingUpConfig.pump_min", self.pump_min, lo=0.0, lo_open=True, hi=1.0)
+        validate.real("SwingUpConfig.energy_gain", self.energy_gain, lo=0.0, lo_open=True)
+        validate.real("SwingUpConfig.energy_target", self.energy_target, lo=-0.5, lo_open=False, hi=0.5)
+        validate.real("SwingUpConfig.arm_kp", self.arm_kp, lo=0.0, lo_open=False)
+        validate.real("SwingUpConfig.arm_kd", self.arm_kd, lo=0.0, lo_open=False)
+        validate.real("SwingUpConfig.arm_soft", self.arm_soft, lo=0.0, lo_open=False)
+        validate.real("SwingUpConfig.arm_hard", self.arm_hard, lo=0.0, lo_open=True)
         if not self.arm_soft < self.arm_hard:
             raise InvalidOptionError(
                 f"SwingUpConfig: expected arm_soft < arm_hard, found {self.arm_soft!r} >= {self.arm_hard!r}"
             )
-        checked_real("SwingUpConfig.arm_lookahead", self.arm_lookahead, low=0.0, low_open=False)
-        checked_real("SwingUpConfig.current_limit", self.current_limit, low=0.0, low_open=True)
-        checked_real("SwingUpConfig.coulomb_velocity", self.coulomb_velocity, low=0.0, low_open=True)
-        checked_real("SwingUpConfig.catch_theta2", self.catch_theta2, low=0.0, low_open=True, high=math.pi / 2)
-        checked_real("SwingUpConfig.catch_energy", self.catch_energy, low=0.0, low_open=True, high=1.0)
+        validate.real("SwingUpConfig.arm_lookahead", self.arm_lookahead, lo=0.0, lo_open=False)
+        validate.real("SwingUpConfig.current_limit", self.current_limit, lo=0.0, lo_open=True)
+        validate.real("SwingUpConfig.coulomb_velocity", self.coulomb_velocity, lo=0.0, lo_open=True)
+        validate.real("SwingUpConfig.catch_theta2", self.catch_theta2, lo=0.0, lo_open=True, hi=math.pi / 2)
+        validate.real("SwingUpConfig.catch_energy", self.catch_energy, lo=0.0, lo_open=True, hi=1.0)
 
     def vector(self, model: NDArray[np.float64], i_max: float) -> NDArray[np.float64]:
         """The kernel's configuration vector (``N_CFG``): ``model`` (``N_COEFFS``) then the
@@ -370,7 +358,7 @@ class SwingUpStage:
             config = SwingUpConfig()
         if not isinstance(config, SwingUpConfig):
             raise InvalidOptionError(f"config: expected a SwingUpConfig, found {config!r}")
-        checked_real("i_max", i_max, low=0.0, low_open=True)
+        validate.positive("i_max", i_max, "A")
         self.config = config
         self.model = m.copy()
         self.cfg = config.vector(self.model, i_max)

@@ -316,16 +316,16 @@ def test_agent_batches_keep_one_state_per_env() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"pump_swing": -1.0}, r"pump_swing: expected a number > 0"),
-        ({"pump_swing": "0.8"}, r"pump_swing: expected a finite real number, found '0.8'"),
-        ({"energy_gain": math.nan}, r"energy_gain: expected a finite real number"),
-        ({"energy_target": 0.9}, r"energy_target: expected a number >= -0.5 and <= 0.5"),
-        ({"arm_kp": -1.0}, r"arm_kp: expected a number >= 0"),
+        ({"pump_swing": -1.0}, r"pump_swing: expected a finite number in \(0, 3.14159\], found -1.0"),
+        ({"pump_swing": "0.8"}, r"pump_swing: expected a finite number in \(0, 3.14159\], found '0.8'"),
+        ({"energy_gain": math.nan}, r"energy_gain: expected a finite number > 0, found nan"),
+        ({"energy_target": 0.9}, r"energy_target: expected a finite number in \[-0.5, 0.5\], found 0.9"),
+        ({"arm_kp": -1.0}, r"arm_kp: expected a finite number >= 0, found -1.0"),
         ({"arm_soft": 2.0, "arm_hard": 1.0}, r"expected arm_soft < arm_hard"),
-        ({"current_limit": 0.0}, r"current_limit: expected a number > 0"),
-        ({"catch_theta2": 2.0}, r"catch_theta2: expected a number > 0.0 and <= 1.57"),
-        ({"catch_energy": True}, r"catch_energy: expected a finite real number, found True"),
-        ({"pump_min": 1.5}, r"pump_min: expected a number > 0.0 and <= 1.0"),
+        ({"current_limit": 0.0}, r"current_limit: expected a finite number > 0, found 0.0"),
+        ({"catch_theta2": 2.0}, r"catch_theta2: expected a finite number in \(0, 1.5708\], found 2.0"),
+        ({"catch_energy": True}, r"catch_energy: expected a finite number in \(0, 1\], found True"),
+        ({"pump_min": 1.5}, r"pump_min: expected a finite number in \(0, 1\], found 1.5"),
     ],
 )
 def test_bad_swingup_config_raises(kwargs: dict[str, Any], match: str) -> None:
@@ -353,7 +353,7 @@ def test_bad_agent_arguments_raise(kwargs: dict[str, Any], match: str) -> None:
 
 
 def test_bad_balance_config_raises() -> None:
-    with pytest.raises(InvalidOptionError, match=r"miss_theta2: expected a number > 0"):
+    with pytest.raises(InvalidOptionError, match=r"miss_theta2: expected a finite number in \(0, 3.14159\], found 0.0"):
         BalanceConfig(miss_theta2=0.0)
     with pytest.raises(InvalidOptionError, match=r"config: expected a BalanceConfig"):
         BalanceStage(np.zeros(4), 10.0, config=0.8)  # type: ignore[arg-type]
