@@ -137,6 +137,56 @@ def _check_inputs(
     return a_m, b_m, 0.5 * (q_m + q_m.T), 0.5 * (r_m + r_m.T)
 
 
+# ---------------------------------------------------------------------------- both
+@numba.njit(cache=True, nogil=True)
+def _stable_subspace_solution(
+    w: NDArray[np.complex128], v: NDArray[np.complex128], n: int, discrete: bool, tol: float,
+    x_out: NDArray[np.float64],
+) -> tuple[int, float, float]:
+    """X = U2 U1⁻¹ from the n stable eigenvectors [U1; U2] of a Hamiltonian (``discrete``
+    False: Re w < 0, none within ``tol`` of the imaginary axis) or symplectic matrix (True:
+    |w| < 1, none within ``tol`` of the unit circle). Writes X (symmetrized) into ``x_out``;
+    returns (status, cond(U1), max |Im X| / max |X|), the status codes of ``_care_eigen``.
+    """
+    u1 = np.empty((n, n), dtype=np.complex128)
+    u2 = np.empty((n, n), dtype=np.complex128)
+    k = 0
+    for j in range(2 * n):
+        margin = abs(w[j]) - 1.0 if discrete else w[j].real
+        if abs(margin) <= tol:
+            return 1, math.inf, 0.0
+        if margin < 0.0:
+            if k == n:
+                return 1, math.inf, 0.0
+            for i in range(n):
+                u1[i, k] = v[i, j]
+                u2[i, k] = v[n + i, j]
+            k += 1
+    if k != n:
+        return 1, math.inf, 0.0
+    c = np.linalg.cond(u1)
+    if not c < 1e14:
+        # numerically singular U1: a stable mode with no state component, which is what an
+        # uncontrollable unstable mode of (A, B) produces
+        return 1, c, 0.0
+    if not c < 1e10:
+        return 2, c, 0.0
+    # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ
+    xt = np.linalg.solve(u1.T, u2.T)
+    xmax = 0.0
+    imax = 0.0
+    for i in range(n):
+        for j in range(n):
+            val = xt[j, i]
+            xmax = max(xmax, abs(val.real))
+            imax = max(imax, abs(val.imag))
+    for i in range(n):
+        for j in range(n):
+            # symmetrize: the exact solution is symmetric, rounding is not
+            x_out[i, j] = 0.5 * (xt[j, i].real + xt[i, j].real)
+    return 0, c, imax / max(xmax, 1e-300)
+
+
 # ---------------------------------------------------------------------------- continuous
 @numba.njit(cache=True, nogil=True)
 def _care_eigen(
@@ -160,44 +210,7 @@ def _care_eigen(
             h[n + i, n + j] = -a[j, i]
             hnorm = max(hnorm, abs(a[i, j]), abs(g[i, j]), abs(q[i, j]))
     w, v = np.linalg.eig(h)
-    u1 = np.empty((n, n), dtype=np.complex128)
-    u2 = np.empty((n, n), dtype=np.complex128)
-    k = 0
-    tol = 1e-9 * max(hnorm, 1e-300)
-    for j in range(2 * n):
-        re = w[j].real
-        if abs(re) <= tol:
-            return 1, math.inf, 0.0
-        if re < 0.0:
-            if k == n:
-                return 1, math.inf, 0.0
-            for i in range(n):
-                u1[i, k] = v[i, j]
-                u2[i, k] = v[n + i, j]
-            k += 1
-    if k != n:
-        return 1, math.inf, 0.0
-    c = np.linalg.cond(u1)
-    if not c < 1e14:
-        # numerically singular U1: a stable Hamiltonian mode with no state component, which
-        # is what an uncontrollable unstable mode of (A, B) produces
-        return 1, c, 0.0
-    if not c < 1e10:
-        return 2, c, 0.0
-    # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ
-    xt = np.linalg.solve(u1.T, u2.T)
-    xmax = 0.0
-    imax = 0.0
-    for i in range(n):
-        for j in range(n):
-            val = xt[j, i]
-            xmax = max(xmax, abs(val.real))
-            imax = max(imax, abs(val.imag))
-    for i in range(n):
-        for j in range(n):
-            # symmetrize: the exact solution is symmetric, rounding is not
-            x_out[i, j] = 0.5 * (xt[j, i].real + xt[i, j].real)
-    return 0, c, imax / max(xmax, 1e-300)
+    return _stable_subspace_solution(w, v, n, False, 1e-9 * max(hnorm, 1e-300), x_out)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -520,39 +533,7 @@ def _dare_eigen(
             z[n + i, j] = bottom_left[i, j]
             z[n + i, n + j] = ait[i, j]
     w, v = np.linalg.eig(z)
-    u1 = np.empty((n, n), dtype=np.complex128)
-    u2 = np.empty((n, n), dtype=np.complex128)
-    k = 0
-    for j in range(2 * n):
-        mag = abs(w[j])
-        if abs(mag - 1.0) <= 1e-9:
-            return 1, math.inf, 0.0
-        if mag < 1.0:
-            if k == n:
-                return 1, math.inf, 0.0
-            for i in range(n):
-                u1[i, k] = v[i, j]
-                u2[i, k] = v[n + i, j]
-            k += 1
-    if k != n:
-        return 1, math.inf, 0.0
-    c = np.linalg.cond(u1)
-    if not c < 1e14:
-        return 1, c, 0.0
-    if not c < 1e10:
-        return 2, c, 0.0
-    xt = np.linalg.solve(u1.T, u2.T)
-    xmax = 0.0
-    imax = 0.0
-    for i in range(n):
-        for j in range(n):
-            val = xt[j, i]
-            xmax = max(xmax, abs(val.real))
-            imax = max(imax, abs(val.imag))
-    for i in range(n):
-        for j in range(n):
-            x_out[i, j] = 0.5 * (xt[j, i].real + xt[i, j].real)
-    return 0, c, imax / max(xmax, 1e-300)
+    return _stable_subspace_solution(w, v, n, True, 1e-9, x_out)
 
 
 def dare(
