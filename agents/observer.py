@@ -61,7 +61,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents import filters, state_estimator
+from agents import filters, lqr, state_estimator
 from agents.lqr import (
     IllConditionedError,
     NotStabilizableError,
@@ -140,100 +140,109 @@ def check_estimator(estimator: str) -> str:
 
 
 # ---------------------------------------------------------------------------- design
-@numba.njit(cache=True, nogil=True)
-def _kalman_kernel(
-    a: NDArray[np.float64], b: NDArray[np.float64], dt: float, input_noise: float,
-    accel_noise: float, v1: float, v2: float, od: NDArray[np.float64], p_out: NDArray[np.float64],
-    poles_out: NDArray[np.complex128],
-) -> tuple[int, float]:
-    """Steady-state Kalman design on the ZOH model of (A (4, 4), B (4, 1)) at ``dt`` [s].
+def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
+    """The design kernel, which compiles in ``agents.lqr`` (``stamp``: ``rip_env.jitcache``)."""
 
-    Writes the design array ``od`` (module docstring), the prior covariance P (4, 4) [rad²,
-    rad²/s, ...] and the poles of the estimation error x̂_k+1|k − x_k+1, eig(Ad − Ad M C).
-    Returns (status, relative Riccati residual): status 0 = success, 1 = not detectable /
-    eigenvalue on the unit circle, 2 = ill-conditioned eigenvectors, 3 = complex P,
-    4 = residual too large, 5 = error dynamics not stable, 6 = non-finite result.
-    """
-    n = 4
-    # ZOH of [B, e2, e4]: the input and the two acceleration disturbances in one exponential
-    bw = np.zeros((n, 3))
-    for i in range(n):
-        bw[i, 0] = b[i, 0]
-    bw[1, 1] = 1.0
-    bw[3, 2] = 1.0
-    ad = np.empty((n, n))
-    bwd = np.empty((n, 3))
-    zoh_kernel(a, bw, dt, ad, bwd)
-    # scaled noise: V / v1 and W / v1 (the gain is invariant, P scales by v1)
-    w = np.zeros((n, n))
-    su = input_noise * input_noise / v1
-    sa = accel_noise * accel_noise / v1
-    for i in range(n):
-        for j in range(n):
-            w[i, j] = su * bwd[i, 0] * bwd[j, 0] + sa * (bwd[i, 1] * bwd[j, 1] + bwd[i, 2] * bwd[j, 2])
-    vs0 = 1.0
-    vs1 = v2 / v1
-    # dual problem: A → Adᵀ, B → Cᵀ, Q → W, R → V; G = Cᵀ V⁻¹ C
-    g = np.zeros((n, n))
-    g[0, 0] = 1.0 / vs0
-    g[2, 2] = 1.0 / vs1
-    adt = np.ascontiguousarray(ad.T)
-    p = np.empty((n, n))
-    status, cond, imag = _dare_eigen(adt, g, w, p)
-    if status != 0:
-        return status, math.inf
-    if not imag <= 1e-8:
-        return 3, math.inf
-    for i in range(n):
-        for j in range(n):
-            if not math.isfinite(p[i, j]):
-                return 6, math.inf
-    # innovation covariance S = C P Cᵀ + V (2 × 2) and M = P Cᵀ S⁻¹
-    s00 = p[0, 0] + vs0
-    s01 = p[0, 2]
-    s11 = p[2, 2] + vs1
-    det = s00 * s11 - s01 * s01
-    if not det > 0.0:
-        return 6, math.inf
-    i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-    m = np.empty((n, 2))
-    for i in range(n):
-        m[i, 0] = p[i, 0] * i00 + p[i, 2] * i01
-        m[i, 1] = p[i, 0] * i01 + p[i, 2] * i11
-    # residual of P = Ad P Adᵀ − Ad P Cᵀ S⁻¹ C P Adᵀ + W  (Ad P Cᵀ S⁻¹ C P Adᵀ = Ad M C P Adᵀ)
-    apa = ad @ p @ adt
-    mcp = np.zeros((n, n))
-    for i in range(n):
-        for j in range(n):
-            mcp[i, j] = m[i, 0] * p[0, j] + m[i, 1] * p[2, j]
-    corr = ad @ mcp @ adt
-    num = 0.0
-    den = 0.0
-    for i in range(n):
-        for j in range(n):
-            num += abs(apa[i, j] - corr[i, j] + w[i, j] - p[i, j])
-            den += abs(apa[i, j]) + abs(corr[i, j]) + abs(w[i, j]) + abs(p[i, j])
-    rel = num / max(den, 1e-300)
-    if not rel <= 1e-8:
-        return 4, rel
-    # error dynamics of the prediction: Ad (I − M C)
-    imc = np.eye(n)
-    for i in range(n):
-        imc[i, 0] -= m[i, 0]
-        imc[i, 2] -= m[i, 1]
-    e = np.linalg.eigvals((ad @ imc).astype(np.complex128))
-    for i in range(n):
-        poles_out[i] = e[i]
-        if not abs(e[i]) < 1.0:
-            return 5, rel
-    for i in range(n):
-        for j in range(n):
-            od[OD_AD + 4 * i + j] = ad[i, j]
-            p_out[i, j] = p[i, j] * v1
-        od[OD_BD + i] = bwd[i, 0]
-        od[OD_M + 2 * i] = m[i, 0]
-        od[OD_M + 2 * i + 1] = m[i, 1]
-    return 0, rel
+    @numba.njit(cache=True, nogil=True)
+    def _kalman_kernel(
+        a: NDArray[np.float64], b: NDArray[np.float64], dt: float, input_noise: float,
+        accel_noise: float, v1: float, v2: float, od: NDArray[np.float64], p_out: NDArray[np.float64],
+        poles_out: NDArray[np.complex128],
+    ) -> tuple[int, float]:
+        """Steady-state Kalman design on the ZOH model of (A (4, 4), B (4, 1)) at ``dt`` [s].
+
+        Writes the design array ``od`` (module docstring), the prior covariance P (4, 4) [rad²,
+        rad²/s, ...] and the poles of the estimation error x̂_k+1|k − x_k+1, eig(Ad − Ad M C).
+        Returns (status, relative Riccati residual): status 0 = success, 1 = not detectable /
+        eigenvalue on the unit circle, 2 = ill-conditioned eigenvectors, 3 = complex P,
+        4 = residual too large, 5 = error dynamics not stable, 6 = non-finite result.
+        """
+        stamp  # noqa: B018  (part of numba's cache key)
+        n = 4
+        # ZOH of [B, e2, e4]: the input and the two acceleration disturbances in one exponential
+        bw = np.zeros((n, 3))
+        for i in range(n):
+            bw[i, 0] = b[i, 0]
+        bw[1, 1] = 1.0
+        bw[3, 2] = 1.0
+        ad = np.empty((n, n))
+        bwd = np.empty((n, 3))
+        zoh_kernel(a, bw, dt, ad, bwd)
+        # scaled noise: V / v1 and W / v1 (the gain is invariant, P scales by v1)
+        w = np.zeros((n, n))
+        su = input_noise * input_noise / v1
+        sa = accel_noise * accel_noise / v1
+        for i in range(n):
+            for j in range(n):
+                w[i, j] = su * bwd[i, 0] * bwd[j, 0] + sa * (bwd[i, 1] * bwd[j, 1] + bwd[i, 2] * bwd[j, 2])
+        vs0 = 1.0
+        vs1 = v2 / v1
+        # dual problem: A → Adᵀ, B → Cᵀ, Q → W, R → V; G = Cᵀ V⁻¹ C
+        g = np.zeros((n, n))
+        g[0, 0] = 1.0 / vs0
+        g[2, 2] = 1.0 / vs1
+        adt = np.ascontiguousarray(ad.T)
+        p = np.empty((n, n))
+        status, cond, imag = _dare_eigen(adt, g, w, p)
+        if status != 0:
+            return status, math.inf
+        if not imag <= 1e-8:
+            return 3, math.inf
+        for i in range(n):
+            for j in range(n):
+                if not math.isfinite(p[i, j]):
+                    return 6, math.inf
+        # innovation covariance S = C P Cᵀ + V (2 × 2) and M = P Cᵀ S⁻¹
+        s00 = p[0, 0] + vs0
+        s01 = p[0, 2]
+        s11 = p[2, 2] + vs1
+        det = s00 * s11 - s01 * s01
+        if not det > 0.0:
+            return 6, math.inf
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        m = np.empty((n, 2))
+        for i in range(n):
+            m[i, 0] = p[i, 0] * i00 + p[i, 2] * i01
+            m[i, 1] = p[i, 0] * i01 + p[i, 2] * i11
+        # residual of P = Ad P Adᵀ − Ad P Cᵀ S⁻¹ C P Adᵀ + W  (Ad P Cᵀ S⁻¹ C P Adᵀ = Ad M C P Adᵀ)
+        apa = ad @ p @ adt
+        mcp = np.zeros((n, n))
+        for i in range(n):
+            for j in range(n):
+                mcp[i, j] = m[i, 0] * p[0, j] + m[i, 1] * p[2, j]
+        corr = ad @ mcp @ adt
+        num = 0.0
+        den = 0.0
+        for i in range(n):
+            for j in range(n):
+                num += abs(apa[i, j] - corr[i, j] + w[i, j] - p[i, j])
+                den += abs(apa[i, j]) + abs(corr[i, j]) + abs(w[i, j]) + abs(p[i, j])
+        rel = num / max(den, 1e-300)
+        if not rel <= 1e-8:
+            return 4, rel
+        # error dynamics of the prediction: Ad (I − M C)
+        imc = np.eye(n)
+        for i in range(n):
+            imc[i, 0] -= m[i, 0]
+            imc[i, 2] -= m[i, 1]
+        e = np.linalg.eigvals((ad @ imc).astype(np.complex128))
+        for i in range(n):
+            poles_out[i] = e[i]
+            if not abs(e[i]) < 1.0:
+                return 5, rel
+        for i in range(n):
+            for j in range(n):
+                od[OD_AD + 4 * i + j] = ad[i, j]
+                p_out[i, j] = p[i, j] * v1
+            od[OD_BD + i] = bwd[i, 0]
+            od[OD_M + 2 * i] = m[i, 0]
+            od[OD_M + 2 * i + 1] = m[i, 1]
+        return 0, rel
+
+    return _kalman_kernel
+
+
+_kalman_kernel = _design_kernels(source_stamp(lqr))
 
 
 _STATUS = {

@@ -43,6 +43,9 @@ _PACKAGES = ("rip_env", "agents", "benchmarks")
 _noticed = False
 
 
+_stamped: dict[str, tuple[str, ...]] = {}
+
+
 def source_stamp(*modules: ModuleType) -> str:
     """SHA-256 (hex) of the source files of ``modules``, in order."""
     h = hashlib.sha256()
@@ -51,7 +54,15 @@ def source_stamp(*modules: ModuleType) -> str:
         if path is None:
             raise ValueError(f"source_stamp: expected a module with a source file, found {module!r}")
         h.update(Path(path).read_bytes())
-    return h.hexdigest()
+    stamp = h.hexdigest()
+    _stamped[stamp] = tuple(m.__name__ for m in modules)
+    return stamp
+
+
+def stamped_modules(stamp: str) -> tuple[str, ...]:
+    """The names of the modules a ``source_stamp`` made in this process covers (``()`` for
+    a string it did not make): what tests check a kernel's stamp against."""
+    return _stamped.get(stamp, ())
 
 
 def _is_ours(dispatcher: Any) -> bool:
