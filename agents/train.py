@@ -12,6 +12,12 @@ step that refuses to overwrite a shipped model without ``--force``::
 
     python -m agents.train --ship runs/ppo-seed0 [--force]
 
+Train one run per seed, one after another (``--executor local``, the default) or as Ray tasks
+of one CPU each (``--executor ray``, on a local Ray or the cluster at ``--ray-address``); every
+run directory is the one ``--seed S`` writes (``agents.sweep``)::
+
+    python -m agents.train --algo ppo --seeds 0 1 2 3 --executor ray --out "runs/ppo-seed{seed}"
+
 Export a checkpoint of an earlier run as a model of its own (into ``--out``)::
 
     python -m agents.train --algo sac --export runs/sac-seed0/checkpoints/sac_200000_steps.zip --out runs/sac-200k
@@ -231,6 +237,22 @@ def versions() -> dict[str, str]:
     }
 
 
+def check_seed(seed: Any, name: str = "seed") -> int:
+    """``seed`` as an int >= 0 (what numpy, torch and SB3 accept), else ``InvalidOptionError``."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidOptionError(f"{name}: expected an integer >= 0, found {seed!r}")
+    return int(seed)
+
+
+def resolve_timesteps(cfg: Mapping[str, Any], timesteps: int | None) -> int:
+    """``timesteps``, or the config's ``n_timesteps`` when ``None``; a positive integer."""
+    if timesteps is None:
+        timesteps = int(cfg["n_timesteps"])
+    if isinstance(timesteps, bool) or not (isinstance(timesteps, int) and timesteps > 0):
+        raise InvalidOptionError(f"timesteps: expected a positive integer, found {timesteps!r}")
+    return timesteps
+
+
 def _check_out(out: Path, algo: str, force: bool) -> None:
     """Refuse to write into the package's models folder, or over a model without ``force``."""
     if out.resolve() == MODELS_DIR.resolve():
@@ -261,13 +283,15 @@ def train(
     checkpoint_freq: int = CHECKPOINT_FREQ,
     force: bool = False,
     command: str | None = None,
+    sweep: Mapping[str, Any] | None = None,
 ) -> Path:
     """Train ``algo`` for ``timesteps`` env steps (default: the config's ``n_timesteps``) into
     the run directory ``out`` (default ``runs/ALGO-seedS``) and write ``out/ALGO.{zip,npz,json}``.
 
     Returns the metadata path. ``eval_episodes`` nominal episodes of the exported agent give
     the score stored in the metadata (0 skips it). Nothing is written into ``agents/models``:
-    ``ship`` does that.
+    ``ship`` does that. ``sweep`` (the seeds, executor and command of a seed sweep this run
+    belongs to, ``agents.sweep``) is recorded in the metadata as given.
     """
     require_rl()
     import torch
@@ -279,11 +303,9 @@ def train(
 
     if algo not in ALGOS:
         raise InvalidOptionError(f"algo: expected one of {ALGOS}, found {algo!r}")
+    seed = check_seed(seed)
     cfg = load_config(algo, config)
-    if timesteps is None:
-        timesteps = int(cfg["n_timesteps"])
-    if isinstance(timesteps, bool) or not (isinstance(timesteps, int) and timesteps > 0):
-        raise InvalidOptionError(f"timesteps: expected a positive integer, found {timesteps!r}")
+    timesteps = resolve_timesteps(cfg, timesteps)
     if tensorboard is not None:
         try:
             import tensorboard as _tb  # noqa: F401
@@ -341,6 +363,7 @@ def train(
             "shipped": chosen,
             "shipped_timestep": chosen_step,
             "shipped_return_10ep": round(float(chosen_score), 3),
+            **({"sweep": dict(sweep)} if sweep is not None else {}),
         },
     )
     venv.close()
@@ -572,11 +595,23 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--algo", choices=ALGOS, help="algorithm to train (or of --export)")
     p.add_argument("--timesteps", type=int, default=None, help="env steps to train (default: the config's n_timesteps)")
-    p.add_argument("--seed", type=int, default=0, help="seed of everything random (default 0)")
+    seeds = p.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=int, default=None, help="seed of everything random (default 0)")
+    seeds.add_argument("--seeds", type=int, nargs="+", default=None, metavar="S",
+                       help="a seed sweep: one run per seed, into --out with its {seed} placeholder "
+                            "(default runs/ALGO-seed{seed})")
+    p.add_argument("--executor", default="local", choices=("local", "ray"),
+                   help="where the --seeds runs train: one after another here (local, default) or as "
+                        "Ray tasks of one CPU each (ray, pip install 'rip-env[ray]')")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="with --executor ray: a running cluster (default: start a local ray.init())")
+    p.add_argument("--workers", type=int, default=None,
+                   help="with --executor ray and no --ray-address: CPUs of the local Ray (default: all)")
     p.add_argument("--config", default=None, help="rl-zoo YAML keyed by env id (default agents/config/ALGO.yml)")
     p.add_argument("--tensorboard", default=None, metavar="DIR", help='TensorBoard log folder (pip install -e ".[tensorboard]")')
     p.add_argument("--out", default=None, metavar="RUN_DIR",
-                   help="run directory for the model, checkpoints and logs (default runs/ALGO-seedSEED)")
+                   help="run directory for the model, checkpoints and logs (default runs/ALGO-seedSEED); "
+                        "with --seeds, {seed} in it is replaced by each seed")
     p.add_argument("--force", action="store_true", help="overwrite a model in --out, or a shipped one with --ship")
     p.add_argument("--eval-episodes", type=int, default=100, help="nominal episodes scored into the metadata")
     p.add_argument("--eval-freq", type=int, default=EVAL_FREQ, help=f"EvalCallback period in env steps (default {EVAL_FREQ})")
@@ -620,10 +655,34 @@ def _check_args(parser: argparse.ArgumentParser, args: argparse.Namespace) -> No
         parser.error(f"--eval-episodes: expected an integer >= 0, found {args.eval_episodes}")
     if args.control_dt is not None and not (args.control_dt > 0 and np.isfinite(args.control_dt)):
         parser.error(f"--control-dt: expected a positive number of seconds, found {args.control_dt}")
+    if args.executor == "ray" and args.tensorboard is not None:
+        parser.error("--tensorboard: expected --executor local with it (Ray workers' TensorBoard files would "
+                     "stay on the workers), found --executor ray")
     if args.tensorboard is not None and importlib.util.find_spec("tensorboard") is None:
         parser.error('--tensorboard: expected the tensorboard package, found it missing; pip install -e ".[tensorboard]"')
     if args.config is not None and not Path(args.config).is_file():
         parser.error(f"--config: expected a YAML file, found no file at {args.config}")
+    if args.seed is not None and args.seed < 0:
+        parser.error(f"--seed: expected an integer >= 0, found {args.seed}")
+    sweep_flags = [flag for flag, given in (
+        ("--seeds", args.seeds is not None), ("--executor", args.executor != "local"),
+        ("--ray-address", args.ray_address is not None), ("--workers", args.workers is not None),
+    ) if given]
+    if sweep_flags and modes:
+        parser.error(f"{sweep_flags[0]}: expected training (--algo without {', '.join('--' + m for m in modes)}), "
+                     f"found --{modes[0]}")
+    if args.executor != "ray" and (args.ray_address is not None or args.workers is not None):
+        flag = "--ray-address" if args.ray_address is not None else "--workers"
+        parser.error(f"{flag}: expected --executor ray with it, found --executor {args.executor}")
+    if args.workers is not None and args.workers < 1:
+        parser.error(f"--workers: expected an integer >= 1, found {args.workers}")
+    if args.seeds is not None:
+        from agents.sweep import check_seeds
+
+        try:
+            check_seeds(args.seeds)
+        except InvalidOptionError as e:
+            parser.error(f"--{e}")
     if args.evaluate:
         names = list(SCENARIOS) if args.scenario == "all" else args.scenario.split(",")
         bad = [n for n in names if n not in SCENARIOS]
@@ -684,6 +743,8 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             _write_json(path, meta)
         return 0
     require_rl()
+    if args.seeds is not None or args.executor == "ray":
+        return _run_sweep(args)
     if args.export:
         path = export_checkpoint(
             args.algo, args.export, config=args.config, out=args.out, eval_episodes=args.eval_episodes,
@@ -691,12 +752,39 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         )
     else:
         path = train(
-            args.algo, args.timesteps, args.seed, config=args.config, out=args.out, tensorboard=args.tensorboard,
+            args.algo, args.timesteps, 0 if args.seed is None else args.seed, config=args.config, out=args.out,
+            tensorboard=args.tensorboard,
             progress=not args.no_progress, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
             checkpoint_freq=args.checkpoint_freq, force=args.force,
         )
     print(path.read_text(encoding="utf-8"))
     print(f"model written to {path.parent}; ship it with: python -m agents.train --ship {path.parent}")
+    return 0
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    """``--seeds`` (or ``--executor ray``): train every seed and print one summary line per run."""
+    from agents.sweep import sweep
+
+    seeds = args.seeds if args.seeds is not None else [0 if args.seed is None else args.seed]
+    t0 = time.perf_counter()
+    paths = sweep(
+        args.algo, seeds, executor=args.executor, ray_address=args.ray_address, workers=args.workers,
+        out=args.out, timesteps=args.timesteps, config=args.config, progress=not args.no_progress,
+        eval_episodes=args.eval_episodes, eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq,
+        force=args.force,
+    )
+    wall = time.perf_counter() - t0
+    for path in paths:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+        nominal = meta.get("evaluation", {}).get("nominal", {})
+        print(json.dumps({
+            "seed": meta["seed"], "run_dir": str(path.parent), "shipped": meta["shipped"],
+            "shipped_return_10ep": meta["shipped_return_10ep"], "wall_time_s": meta["wall_time_s"],
+            "nominal_success_rate": nominal.get("success_rate"),
+        }))
+    print(f"{len(paths)} runs on {args.executor} in {wall:.1f} s; ship one with: "
+          f"python -m agents.train --ship {paths[0].parent}")
     return 0
 
 

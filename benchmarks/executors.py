@@ -12,6 +12,9 @@ beyond what ``concurrent.futures`` and Ray provide.
 - ``run_ray``: one Ray task per episode (``num_cpus=1``) on the cluster at ``address``, or
   on a local ``ray.init()`` when no address is given. Ray is an optional extra
   (``pip install rip-env[ray]``).
+
+Both take the task function as ``fn`` (default ``run_episode``), so the training sweeps of
+``python -m agents.train --seeds ... --executor ray`` run on the same plumbing.
 """
 
 from __future__ import annotations
@@ -37,12 +40,12 @@ class RayUnavailableError(InvalidOptionError):
     """``--executor ray`` was asked for but Ray is not installed."""
 
 
-def _progress(items: Iterable[T], total: int, enabled: bool) -> Iterable[T]:
+def _progress(items: Iterable[T], total: int, enabled: bool, unit: str = "episode") -> Iterable[T]:
     if not enabled:
         return items
     from tqdm import tqdm
 
-    return tqdm(items, total=total, unit="episode", desc="episodes", dynamic_ncols=True)
+    return tqdm(items, total=total, unit=unit, desc=f"{unit}s", dynamic_ncols=True)
 
 
 def _check_workers(workers: int) -> int:
@@ -81,17 +84,30 @@ def _ray_runtime_env(address: str | None) -> dict[str, Any]:
     return {
         "env_vars": env_vars,
         "working_dir": str(REPO_ROOT),
-        "excludes": [".git", "results", "**/__pycache__", "*.egg-info"],
+        # runs/ holds training run directories (models, checkpoints): outputs, not code.
+        "excludes": [".git", "results", "runs", "**/__pycache__", "*.egg-info"],
     }
 
 
+def require_ray() -> None:
+    """Raise ``RayUnavailableError`` (with the install command) unless ``ray`` imports."""
+    try:
+        import ray  # noqa: F401
+    except ImportError as e:
+        raise RayUnavailableError(
+            f"--executor ray: expected the optional Ray extra (pip install 'rip-env[ray]'), found {e}"
+        ) from e
+
+
 def run_ray(
-    specs: Sequence[EpisodeSpec],
+    specs: Sequence[Any],
     address: str | None = None,
     workers: int | None = None,
     progress: bool = False,
-) -> list[EpisodeResult]:
-    """Run every spec as a Ray task; results in the order of ``specs``.
+    fn: Callable[[Any], Any] = run_episode,
+    unit: str = "episode",
+) -> list[Any]:
+    """Run ``fn`` on every spec as a Ray task (``num_cpus=1``); results in the order of ``specs``.
 
     Parameters
     ----------
@@ -101,13 +117,14 @@ def run_ray(
         process is reused and left open.
     workers
         CPUs of the local Ray (``None``: all); ignored with an address (the cluster decides).
+    fn
+        A module-level function of the checkout (the workers import it by name), one spec in,
+        one picklable result out; default ``run_episode``.
+    unit
+        What one task is, for the progress bar.
     """
-    try:
-        import ray
-    except ImportError as e:
-        raise RayUnavailableError(
-            f"--executor ray: expected the optional Ray extra (pip install 'rip-env[ray]'), found {e}"
-        ) from e
+    require_ray()
+    import ray
     started = False
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {
@@ -123,10 +140,10 @@ def run_ray(
         ray.init(**kwargs)
         started = True
     try:
-        task = ray.remote(num_cpus=1)(run_episode)
+        task = ray.remote(num_cpus=1)(fn)
         refs = [task.remote(s) for s in specs]
         index = {ref: i for i, ref in enumerate(refs)}
-        results: list[EpisodeResult | None] = [None] * len(specs)
+        results: list[Any] = [None] * len(specs)
         pending = list(refs)
 
         def finished() -> Iterable[int]:
@@ -138,12 +155,12 @@ def run_ray(
                     results[i] = ray.get(ref)
                     yield i
 
-        for _ in _progress(finished(), len(refs), progress):
+        for _ in _progress(finished(), len(refs), progress, unit):
             pass
     finally:
         if started:
             ray.shutdown()
-    return [r for r in results if r is not None]
+    return results
 
 
 def run_grid(
