@@ -704,6 +704,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = _parser()
     args = parser.parse_args(argv)
+    args.command = "python -m agents.train " + shlex.join(sys.argv[1:] if argv is None else argv)
     _check_args(parser, args)
     try:
         return _run(parser, args)
@@ -755,7 +756,7 @@ def _run(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
             args.algo, args.timesteps, 0 if args.seed is None else args.seed, config=args.config, out=args.out,
             tensorboard=args.tensorboard,
             progress=not args.no_progress, eval_episodes=args.eval_episodes, eval_freq=args.eval_freq,
-            checkpoint_freq=args.checkpoint_freq, force=args.force,
+            checkpoint_freq=args.checkpoint_freq, force=args.force, command=args.command,
         )
     print(path.read_text(encoding="utf-8"))
     print(f"model written to {path.parent}; ship it with: python -m agents.train --ship {path.parent}")
@@ -772,7 +773,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         args.algo, seeds, executor=args.executor, ray_address=args.ray_address, workers=args.workers,
         out=args.out, timesteps=args.timesteps, config=args.config, progress=not args.no_progress,
         eval_episodes=args.eval_episodes, eval_freq=args.eval_freq, checkpoint_freq=args.checkpoint_freq,
-        force=args.force,
+        force=args.force, command=args.command,
     )
     wall = time.perf_counter() - t0
     for path in paths:

@@ -87,6 +87,7 @@ def test_ray_sweep_equals_local_sweep(tmp_path: Path, capsys: pytest.CaptureFixt
         assert ma["evaluation"]["nominal"]["episodes"] == 1
         assert (ma["sweep"]["executor"], mb["sweep"]["executor"]) == ("local", "ray")
         assert ma["sweep"]["seeds"] == mb["sweep"]["seeds"] == [0, 1]
+        assert ma["sweep"]["command"].startswith("python -m agents.train --algo ppo --seeds 0 1 ")
         assert ma["command"].startswith(f"python -m agents.train --algo ppo --seed {seed} ")
         assert ma["command"].replace("/local/", "/ray/") == mb["command"]
         for m in (ma, mb):
