@@ -198,9 +198,9 @@ def sweep(
     if algo not in ALGOS:
         raise InvalidOptionError(f"algo: expected one of {ALGOS}, found {algo!r}")
     seeds = check_seeds(seeds)
-    require_rl()
     if executor == "ray":
         _require_ray_executor()
+    require_rl()
     cfg = load_config(algo, config)
     steps = resolve_timesteps(cfg, timesteps)
     dirs = [d.resolve() for d in run_dirs(algo, seeds, out)]

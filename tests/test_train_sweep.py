@@ -25,7 +25,7 @@ from rip_env.errors import InvalidOptionError  # noqa: E402
 from rip_env.rl import RL_ENV_ID  # noqa: E402
 
 SEEDS = ("0", "1")
-TINY = ["--timesteps", "256", "--eval-freq", "128", "--checkpoint-freq", "128", "--eval-episodes", "1",
+TINY = ["--timesteps", "256", "--eval-freq", "256", "--checkpoint-freq", "128", "--eval-episodes", "1",
         "--no-progress"]
 NONDETERMINISTIC = {"wall_time_s"}
 """Metadata that differs between two trainings of one run (the sweep's executor and command
