@@ -413,14 +413,37 @@ def forward_dynamics(
     return np.array([xx[1], a1, xx[3], a2])
 
 
-def mass_matrix(params: PlantParams, theta2: float, extension: float = 0.0) -> NDArray[np.float64]:
-    """M(θ2, d) in current units [A s²], shape (2, 2)."""
-    c = kernel_coefficients(params)
+def mass_matrix_entries(
+    c: NDArray[np.float64], theta2: float, extension: float
+) -> tuple[float, float, float]:
+    """(M11, M12, M22) of the mass matrix M(θ2, d) in current units [A s²] from the
+    coefficient vector ``c`` (``rip_env.params.kernel_coefficients``), θ2 [rad], d [m]: the
+    matrix of ``joint_accelerations``."""
     s, co = sincos(theta2)
     s2 = c[K_S20] + (c[K_S21] + c[K_S22] * extension) * extension
     s3 = c[K_S30] + c[K_S31] * extension
     m12 = -s3 * 0.5 * c[K_L1] * co
-    return np.array([[c[K_S1] + s2 * s * s, m12], [m12, s2]])
+    return float(c[K_S1] + s2 * s * s), float(m12), float(s2)
+
+
+def mass_matrix(params: PlantParams, theta2: float, extension: float = 0.0) -> NDArray[np.float64]:
+    """M(θ2, d) in current units [A s²], shape (2, 2)."""
+    m11, m12, m22 = mass_matrix_entries(kernel_coefficients(params), theta2, extension)
+    return np.array([[m11, m12], [m12, m22]])
+
+
+def impulse_response(
+    c: NDArray[np.float64], theta2: float, extension: float, p1: float, p2: float
+) -> tuple[float, float]:
+    """Jump (Δθ̇1, Δθ̇2) [rad/s] of the joint velocities under the generalized impulses
+    (p1, p2) on the arm and pendulum joints, in current units [A s] (a torque impulse
+    [N·m·s] divided by kτ): Δθ̇ = M(θ2, d)⁻¹·[p1, p2], the limit of a torque that acts for a
+    vanishing time (every other term of the equations of motion is bounded, so it adds
+    nothing in that limit). ``c``: ``rip_env.params.kernel_coefficients``; θ2 [rad], d [m].
+    """
+    m11, m12, m22 = mass_matrix_entries(c, theta2, extension)
+    inv_det = 1.0 / (m11 * m22 - m12 * m12)
+    return (m22 * p1 - m12 * p2) * inv_det, (m11 * p2 - m12 * p1) * inv_det
 
 
 def mechanical_energy(params: PlantParams, x: NDArray[np.float64], extension: float = 0.0) -> float:

@@ -15,14 +15,15 @@ from numpy.typing import NDArray
 
 from rip_env import EPISODE_SECONDS
 from rip_env.backends.base import Backend, Measurement
+from rip_env.disturbances import Disturbances, parse_disturbances
 from rip_env.errors import InvalidActionError, InvalidOptionError, InvalidParameterError
 from rip_env.extension import ExtensionProfile, constant, parse_extension
-from rip_env.params import PlantParams, SensorParams, sigma
+from rip_env.params import K_S4, K_S6, PlantParams, SensorParams, sigma
 from rip_env.task import evaluate, task_config, write_observation
 
 OBS_MODES = ("state", "sensors")
 TASKS = ("balance", "hanging", "swingup")
-RESET_OPTIONS = ("state", "extension", "params", "randomize", "sensors")
+RESET_OPTIONS = ("state", "extension", "params", "randomize", "sensors", "disturbances")
 
 
 def _sensor_params(spec: str | SensorParams | Mapping[str, Any]) -> SensorParams:
@@ -314,6 +315,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         self._obs = np.zeros(self.observation_space.shape, dtype=np.float32)
         self._u = 0.0
         self._renderer: Any = None
+        self._disturbances: Disturbances | None = None
 
     # ------------------------------------------------------------------ construction
     def _make_backend(
@@ -442,7 +444,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             raise InvalidOptionError(
                 f"unknown reset option(s) {unknown}; expected some of {list(RESET_OPTIONS)}"
             )
-        sim_only = [k for k in ("params", "randomize", "sensors", "state") if k in options]
+        sim_only = [
+            k for k in ("params", "randomize", "sensors", "state", "disturbances") if k in options
+        ]
         overrides = self._backend.plant_overrides
         if sim_only and not overrides:
             raise InvalidOptionError(
@@ -455,6 +459,8 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             options.get("extension", self._default_extension), params.stroke, self.np_random
         )
         x0 = self._initial_state(options)
+        specs = parse_disturbances(options.get("disturbances"))
+        self._disturbances = Disturbances(specs, self.control_dt, params) if specs else None
         m = self._backend.reset(
             self.np_random, x0, self._profile.target(0.0),
             params if overrides else None, sensors if overrides else None,
@@ -462,6 +468,8 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         self._last = m
         self._u = 0.0
         self._elapsed = 0
+        if self._disturbances is not None:
+            self._disturbances.start((m.theta1, m.theta2, m.current, m.extension))
         self._fill_obs(m, 0.0, 0.0)
         self._frames = []
         if self.render_mode in ("human", "rgb_array_list"):
@@ -501,6 +509,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
                 self._sigma = sigma(self._episode_params, d)
                 self._sigma_d, self._sigma_for = d, self._episode_params
             info["sigma"] = self._sigma.copy()
+            if self._disturbances is not None and self._disturbances.drifts:
+                # σ4, σ5, σ6 of the drifting frictions: the coefficients the plant runs with.
+                info["sigma"][3:6] = self._backend.state().c[K_S4:K_S6 + 1]  # type: ignore[attr-defined]
             info["extension"] = d
             info["extension_rate"] = truth.extension_rate
             info["state"] = truth.state
@@ -509,6 +520,8 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             info["flags"] = m.flags
             # A hardware backend adds its link counters (docs/hardware.md).
             info.update(self._backend.extra_info())
+        if self._disturbances is not None:
+            info["disturbance"] = self._disturbances.info()
         return info
 
     @staticmethod
@@ -542,10 +555,22 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         if prev is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         u_cmd = self._command(action)
+        dist = self._disturbances
+        if dist is not None:
+            # Drift, impulses and the pulse current of this period (rip_env.disturbances).
+            st = self._backend.state()  # type: ignore[attr-defined]  (simulated: reset checked)
+            offset = dist.before_step(self._elapsed, self.np_random, st.c, st.x, st.ext)
+            if offset:
+                u_cmd += offset
         i_max = self._episode_params.current_max
         u = min(max(u_cmd, -i_max), i_max)
         target = self._profile.target(prev.time)
         m = self._backend.step(u, target)
+        if dist is not None and dist.sensors:
+            th1, th2, i, d = dist.measure(
+                self._elapsed + 1, (m.theta1, m.theta2, m.current, m.extension)
+            )
+            m = Measurement(m.time, th1, th2, i, d, m.flags)
         # Observation (backward differences), reward and termination: rip_env.task, shared
         # with the vector env and every backend.
         reward, terminated = evaluate(

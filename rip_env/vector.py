@@ -58,13 +58,15 @@ from rip_env.backends.base import Measurement
 from rip_env.backends.sim import SimBackend
 from rip_env.bitgen import generator_pointers
 from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
+from rip_env.disturbances import INFO_KEYS, Disturbances
 from rip_env.env import RotaryPendulumExtensibleEnv, episode_steps
 from rip_env.extension import parse_extension
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.dynamics import current_decay
-from rip_env.params import K_TAU_I, PlantParams, SensorParams, kernel_coefficients
+from rip_env.params import K_IMAX, K_TAU_I, PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import sensor_coefficients
 from rip_env.simd import compile_wide
+from rip_env.task import evaluate
 
 _PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
 
@@ -78,6 +80,16 @@ _INFO_ROWS: tuple[tuple[str, slice | int], ...] = (
     ("state", slice(10, 14)),
     ("current", 14),
 )
+
+
+def _per_env_disturbances(value: Any) -> bool:
+    """Whether a ``disturbances`` option is per env: a list of lists (or ``None``s) rather
+    than one list of disturbance mappings."""
+    return (
+        isinstance(value, (list, tuple))
+        and len(value) > 0
+        and all(v is None or isinstance(v, (list, tuple)) for v in value)
+    )
 
 
 class RotaryPendulumExtensibleVectorEnv(VectorEnv):
@@ -112,11 +124,21 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
     ``reset(seed=..., options=...)``: ``seed`` an int s (env k gets s + k), a list of N ints or
     None; ``options`` the single env's options, each either for all envs or per env:
     ``extension``, ``params``, ``randomize``, ``sensors`` as a list of N values, ``state`` as an
-    (N, 4) array. Info is a dict of arrays with the single env's keys (``time`` (N,),
+    (N, 4) array, ``disturbances`` (``rip_env.disturbances``) as a list of N lists (each a list
+    of disturbance mappings, or ``None``; a list of mappings is for every env). Info is a dict of arrays with the single env's keys (``time`` (N,),
     ``extension_target`` (N,), ``sigma`` (N, 6), ``extension`` (N,), ``extension_rate`` (N,),
     ``state`` (N, 4), ``current`` (N,)), each with its ``_key`` mask (all True), as
     ``SyncVectorEnv`` builds them. ``sigma`` comes from the kernels' σ(d) polynomials and equals
     the single env's ``rip_env.params.sigma`` to a few ulp.
+
+    Disturbances act on the batch columns through each env's ``rip_env.disturbances.Disturbances``
+    (the single env's own object and code, before and after the kernel call), so env k stays
+    bit-identical to its single env; an autoreset starts a default episode, without them.
+    While an episode of some env has disturbances, info has ``disturbance``, a dict of the
+    single env's keys with arrays of N rows (``active`` padded with False to the longest spec
+    list), each with its ``_key`` mask, and ``_disturbance``, True for the envs whose episode
+    has disturbances (zeros elsewhere), as ``SyncVectorEnv`` builds a nested info. Those envs
+    cost some Python per step (about 10 µs each); the others none.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -218,6 +240,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._inputs = np.zeros((3, n))
         # The kernel's list of the envs it reset.
         self._resets = np.zeros(n, dtype=np.int64)
+        # Each env's disturbances of the current episode (None: none), and the envs with some.
+        self._plans: list[Disturbances | None] = [None] * n
+        self._disturbed: list[int] = []
         self._mask = np.ones(n, dtype=np.bool_)
         self._mask.flags.writeable = False
         self._info_masks = {"_" + key: self._mask for key, _ in _INFO_ROWS}
@@ -329,6 +354,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         for key, value in options.items():
             if key in _PER_ENV_OPTIONS:
                 values = self._per_env(f"options[{key!r}]", value)
+            elif key == "disturbances" and _per_env_disturbances(value):
+                values = self._per_env(f"options[{key!r}]", value)
             elif key == "state" and np.ndim(value) == 2:
                 rows = np.asarray(value)
                 if rows.shape[0] != n:
@@ -420,7 +447,12 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._info_row(info[:, k], sub_info)
         self._prev_done[:] = False
         self._needs_reset = False
-        return obs, self._info_dict(info)
+        self._plans = [env._disturbances for env in self._envs]
+        self._disturbed = [k for k, plan in enumerate(self._plans) if plan is not None]
+        out = self._info_dict(info)
+        if self._disturbed:
+            self._disturbance_info(out)
+        return obs, out
 
     # ------------------------------------------------------------------ step
     def _actions(self, actions: Any) -> None:
@@ -484,12 +516,96 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         if not self._compiled:
             compile_wide(self._kernel, args)
             self._compiled = True
+        if self._disturbed:
+            return self._step_disturbed(args, obs, rew, term, trunc, info)
         n_reset = self._kernel(*args)
         if n_reset < 0:
             self._check_finite()
         if n_reset and not self._all_fast:
             self._autoreset_slow(n_reset, obs, info)
         return obs, rew, term, trunc, self._info_dict(info)
+
+    def _step_disturbed(
+        self,
+        args: tuple[Any, ...],
+        obs: NDArray[np.float32],
+        rew: NDArray[np.float64],
+        term: NDArray[np.bool_],
+        trunc: NDArray[np.bool_],
+        info: NDArray[np.float64],
+    ) -> tuple[
+        NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]
+    ]:
+        """``step`` with disturbances in some envs: what the single env's ``step`` does around
+        its backend, on the batch columns of those envs (``rip_env.disturbances``).
+
+        Before the kernel: each disturbed env not resetting now gets its period's drift,
+        impulses and pulse current (``Disturbances.before_step``). After it: the sensors'
+        reading of each env with dropouts or delays goes through ``Disturbances.measure``;
+        where that changes it, the observation, reward and termination are computed again
+        from it with the single env's task kernel (``rip_env.task.evaluate``). Envs reset by
+        this step start a default episode, without disturbances.
+        """
+        # A bad action must change nothing (the kernel checks before it draws): check first.
+        self._check_finite()
+        disturbed = self._disturbed
+        resetting = self._prev_done[disturbed].copy()
+        sensed: list[tuple[int, Disturbances, tuple[float, float]]] = []
+        for k, was_done in zip(disturbed, resetting.tolist()):
+            plan = cast(Disturbances, self._plans[k])
+            if was_done:
+                continue
+            offset = plan.before_step(
+                int(self._steps[k]), cast(np.random.Generator, self._rngs[k]),
+                self._c[:, k], self._x[:, k], self._ext[:, k],
+            )
+            if offset:
+                self._inputs[0, k] += offset
+            if plan.sensors:
+                sensed.append((k, plan, (float(self._last[0, k]), float(self._last[1, k]))))
+        n_reset = self._kernel(*args)
+        for k, plan, (prev1, prev2) in sensed:
+            src = self._held if self._delay[k] else self._out
+            reading = (float(src[0, k]), float(src[1, k]), float(src[2, k]), float(src[3, k]))
+            got = plan.measure(int(self._steps[k]), reading)
+            if got == reading:
+                continue
+            imax = float(self._c[K_IMAX, k])
+            u = min(max(float(self._inputs[0, k]), -imax), imax)
+            r, done = evaluate(self._cfg, prev1, prev2, got[0], got[1], got[2], got[3], u, obs[k])
+            rew[k] = r
+            term[k] = done
+            self._prev_done[k] = done or trunc[k]
+            self._last[:, k] = got
+        for k, was_done in zip(disturbed, resetting.tolist()):
+            if was_done:
+                self._plans[k] = None
+        self._disturbed = [k for k in disturbed if self._plans[k] is not None]
+        if n_reset and not self._all_fast:
+            self._autoreset_slow(n_reset, obs, info)
+        out = self._info_dict(info)
+        if self._disturbed:
+            self._disturbance_info(out)
+        return obs, rew, term, trunc, out
+
+    def _disturbance_info(self, out: dict[str, Any]) -> None:
+        """Add ``disturbance`` and its mask to the info dict ``out`` (class docstring)."""
+        n = self.num_envs
+        width = max(len(cast(Disturbances, self._plans[k]).specs) for k in self._disturbed)
+        mask = np.zeros(n, dtype=np.bool_)
+        mask[self._disturbed] = True
+        sub: dict[str, Any] = {}
+        for key, (shape, dtype) in INFO_KEYS.items():
+            sub[key] = np.zeros((n, width) if key == "active" else (n, *shape), dtype=dtype)
+            sub["_" + key] = mask
+        for k in self._disturbed:
+            for key, value in cast(Disturbances, self._plans[k]).info().items():
+                if key == "active":
+                    sub[key][k, : value.shape[0]] = value
+                else:
+                    sub[key][k] = value
+        out["disturbance"] = sub
+        out["_disturbance"] = mask
 
     # ------------------------------------------------------------------ render / spec
     def render(self) -> list[NDArray[np.uint8]] | None:
