@@ -28,7 +28,7 @@ from agents.base import Agent
 from agents.registry import AGENTS, make_agent
 from benchmarks import metrics
 from benchmarks.reference import REFERENCE_AGENT, ReferenceLQR
-from benchmarks.scenarios import Scenario, disturbance, get_scenario
+from benchmarks.scenarios import Scenario, get_scenario
 from rip_env import ENV_ID
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.params import PlantParams
@@ -242,8 +242,6 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
     options.update(dict(spec.options))
     obs, info = env.reset(seed=spec.seed, options=options)
     agent.reset()
-    push = disturbance(scenario, n_max, dt)
-    pushed = bool(np.any(push))
 
     t = np.full(n_max, np.nan)
     theta1 = np.full(n_max, np.nan)
@@ -290,8 +288,6 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
                 phase_names.append(p)
             phase[k] = code
         a = np.asarray(action, dtype=np.float32).reshape(1)
-        if pushed:
-            a = a + np.float32(push[k])
         try:
             obs, _, terminated, _, info = env.step(a)
         except InvalidActionError as e:

@@ -28,8 +28,9 @@ periodic        sinusoid d = 0.30 ± 0.30 m, period 10 s: the length never settl
 random-steps    four targets drawn U(0.1, 0.6) m at t = 4, 8, 12, 16 s (drawn from the
                 episode's seed)
 step-push       the step to 0.60 m at t = 2 s, then three 0.1 s pushes of +2, −2, +2 A added
-                to the command at t = 8, 12, 16 s (a tap on the arm): tests the damping at the
-                new length, which an extension made while balanced does not
+                to the command at t = 8, 12, 16 s (a tap on the arm; the env's
+                ``current_pulse`` disturbances): tests the damping at the new length, which
+                an extension made while balanced does not
 sensor-stress   1024-count encoders, 0.10 A current noise, 0.05 A offset, one-sample
                 measurement delay, and a step 0 → 0.50 m at t = 5 s
 ==============  ============================================================================
@@ -47,7 +48,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from rip_env.errors import InvalidOptionError
 
@@ -66,13 +66,20 @@ class Scenario:
     sensors: Mapping[str, Any] = field(default_factory=dict)
     pushes: tuple[tuple[float, float, float], ...] = ()
     """Input disturbances (start s, duration s, current A) added to the agent's command,
-    like a tap on the arm; the agent sees them only through the measured current."""
+    like a tap on the arm; the agent sees them only through the measured current. The env
+    applies them: each is a ``current_pulse`` of the ``disturbances`` reset option
+    (``rip_env.disturbances``)."""
 
     def reset_options(self) -> dict[str, Any]:
         """The ``options`` mapping for ``env.reset``."""
         options: dict[str, Any] = {"extension": dict(self.extension)}
         if self.sensors:
             options["sensors"] = dict(self.sensors)
+        if self.pushes:
+            options["disturbances"] = [
+                {"kind": "current_pulse", "time": start, "duration": duration, "current": current}
+                for start, duration, current in self.pushes
+            ]
         return options
 
 
@@ -131,19 +138,6 @@ SCENARIOS: dict[str, Scenario] = {
     )
 }
 """Every scenario by name, in the order the tables list them."""
-
-
-def disturbance(scenario: Scenario, n_steps: int, control_dt: float) -> NDArray[np.float64]:
-    """The push current [A] added to the command at each control step k = 0..n_steps−1.
-
-    Step k holds its command over [k·dt, (k+1)·dt); a push covers the steps whose start lies
-    in [start, start + duration).
-    """
-    w = np.zeros(n_steps)
-    t = np.arange(n_steps) * control_dt
-    for start, duration, current in scenario.pushes:
-        w[(t >= start - 1e-9) & (t < start + duration - 1e-9)] += current
-    return w
 
 
 def first_event(scenario: Scenario) -> float | None:

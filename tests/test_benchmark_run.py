@@ -211,11 +211,3 @@ def test_an_unstable_length_topples_the_nominal_reference() -> None:
     assert 0.0 < r.metrics["time_upright"] < 20.0
     assert r.metrics["time_upright"] == pytest.approx(r.n_steps * 1e-3)
     assert math.isfinite(r.metrics["ise_theta2"]) and r.metrics["peak_current"] > 0
-
-
-def test_pushes_cover_the_steps_that_start_inside_them() -> None:
-    from benchmarks.scenarios import Scenario, disturbance
-
-    s = Scenario("x", "", {"profile": "constant", "value": 0.0},
-                 pushes=((0.002, 0.003, 2.0), (0.004, 0.002, -0.5)))
-    np.testing.assert_allclose(disturbance(s, 8, 1e-3), [0, 0, 2.0, 2.0, 1.5, -0.5, 0, 0])
