@@ -226,17 +226,50 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
 
     ``reset(seed=..., options=...)`` options: ``state`` (4 numbers), ``extension`` (a number [m]
     or a profile mapping), ``params`` (PlantParams field overrides for this episode),
-    ``randomize`` (field → (low, high), drawn uniformly from the env's generator) and
-    ``sensors`` (SensorParams field overrides). Unknown keys, ill-typed or impossible values,
-    an extension outside the stroke, |θ1| > arm_travel in ``state`` and overrides that would
-    widen the observation bounds raise ``InvalidOptionError`` (a ``ValueError``).
+    ``randomize`` (field → (low, high), drawn uniformly from the env's generator),
+    ``sensors`` (SensorParams field overrides) and ``disturbances`` (below). Unknown keys,
+    ill-typed or impossible values, an extension outside the stroke, |θ1| > arm_travel in
+    ``state`` and overrides that would widen the observation bounds raise
+    ``InvalidOptionError`` (a ``ValueError``). Options act in the episode they start: a reset
+    without them gives the constructor's plant, sensors and profile, and no disturbances.
+
+    ## Disturbances
+    ``options["disturbances"]``: a list of mappings, times [s] of simulated time since the
+    reset (simulated backend only; ``rip_env.disturbances`` and ``docs/disturbances.md`` give
+    every rule):
+
+    - ``{"kind": "tap", "time": t, "impulse": J}``: impulse J [N·m·s] on the pendulum joint,
+      the exact velocity jump Δ[θ̇1, θ̇2] = M(θ2, d)⁻¹·[0, J] at the start of the first
+      control period from t;
+    - ``{"kind": "current_pulse", "time": t, "duration": τ, "current": A}``: A [A] added to
+      the command, before the saturation, in the periods that start in [t, t + τ);
+    - ``{"kind": "torque_noise", "std": s, "time": 0, "duration": None, "joint": "arm"}``:
+      white torque N(0, s²) [N·m] per period on ``"arm"`` or ``"pendulum"``, drawn from the
+      env's generator, applied as the impulse τ·control_dt at the period's start;
+    - ``{"kind": "sensor_dropout", "time": t, "duration": τ}``: measurements taken in
+      [t, t + τ) repeat the previous θ1, θ2 readings;
+    - ``{"kind": "sensor_delay", "time": t, "duration": τ, "delay": δ}``: measurements taken
+      in [t, t + τ) report the readings of δ earlier (a whole number of periods);
+    - ``{"kind": "drift", "param": p, "rate": r, "time": 0}``: friction p (``arm_viscous``,
+      ``pendulum_viscous``, ``arm_coulomb``) times max(0, 1 + r·(t' − t)) from each period
+      start t' >= t.
+
+    Keys shown with a value are optional with that default. Unknown kinds or keys, missing
+    keys, non-numbers, NaN, negative times, non-positive durations and a delay that is not a
+    whole number of periods raise ``InvalidOptionError`` naming the spec and the key. An
+    episode without disturbances runs exactly as before (no ``disturbance`` info key).
 
     ## Info
     Every step: ``time`` [s], ``extension_target`` [m]. Simulated backend also: ``sigma`` (true
     σ at the true extension, shape (6,)), ``extension`` (true d [m]), ``extension_rate`` [m/s],
-    ``state`` (true [θ1, θ̇1, θ2, θ̇2]) and ``current`` (true motor current [A]). Hardware
-    backend instead: ``flags`` (device status bits) and ``link`` (fault counters of the bridge,
-    ``docs/hardware.md``).
+    ``state`` (true [θ1, θ̇1, θ2, θ̇2]) and ``current`` (true motor current [A]); ``sigma``
+    includes drifting frictions. Hardware backend instead: ``flags`` (device status bits) and
+    ``link`` (fault counters of the bridge, ``docs/hardware.md``). In an episode with
+    disturbances, ``disturbance``: what the last control period applied (at the reset:
+    nothing), a dict of ``active`` (bool per spec: the specs that acted), ``current`` [A]
+    (pulses), ``torque`` [N·m] (noise, [arm, pendulum]), ``tap`` [N·m·s], ``velocity_jump``
+    [rad/s] (Δ[θ̇1, θ̇2] of taps and noise), ``dropout`` (bool), ``delay`` [s] (of this
+    measurement) and ``friction`` ([arm_viscous, pendulum_viscous, arm_coulomb] in effect).
 
     ## Version history
     - v0: initial release.
