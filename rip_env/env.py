@@ -487,13 +487,14 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             )
         params, sensors = self._episode_plant(options)
         self._check_within_space(params, sensors)
+        # Validated before the episode's profile, state and plant are set.
+        specs = parse_disturbances(options.get("disturbances"))
+        self._disturbances = Disturbances(specs, self.control_dt, params) if specs else None
         self._episode_params = params
         self._profile = parse_extension(
             options.get("extension", self._default_extension), params.stroke, self.np_random
         )
         x0 = self._initial_state(options)
-        specs = parse_disturbances(options.get("disturbances"))
-        self._disturbances = Disturbances(specs, self.control_dt, params) if specs else None
         m = self._backend.reset(
             self.np_random, x0, self._profile.target(0.0),
             params if overrides else None, sensors if overrides else None,
