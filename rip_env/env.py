@@ -15,14 +15,15 @@ from numpy.typing import NDArray
 
 from rip_env import EPISODE_SECONDS
 from rip_env.backends.base import Backend, Measurement
+from rip_env.disturbances import Disturbances, parse_disturbances
 from rip_env.errors import InvalidActionError, InvalidOptionError, InvalidParameterError
 from rip_env.extension import ExtensionProfile, constant, parse_extension
-from rip_env.params import PlantParams, SensorParams, sigma
+from rip_env.params import K_S4, K_S6, PlantParams, SensorParams, sigma
 from rip_env.task import evaluate, task_config, write_observation
 
 OBS_MODES = ("state", "sensors")
 TASKS = ("balance", "hanging", "swingup")
-RESET_OPTIONS = ("state", "extension", "params", "randomize", "sensors")
+RESET_OPTIONS = ("state", "extension", "params", "randomize", "sensors", "disturbances")
 
 
 def _sensor_params(spec: str | SensorParams | Mapping[str, Any]) -> SensorParams:
@@ -225,17 +226,50 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
 
     ``reset(seed=..., options=...)`` options: ``state`` (4 numbers), ``extension`` (a number [m]
     or a profile mapping), ``params`` (PlantParams field overrides for this episode),
-    ``randomize`` (field → (low, high), drawn uniformly from the env's generator) and
-    ``sensors`` (SensorParams field overrides). Unknown keys, ill-typed or impossible values,
-    an extension outside the stroke, |θ1| > arm_travel in ``state`` and overrides that would
-    widen the observation bounds raise ``InvalidOptionError`` (a ``ValueError``).
+    ``randomize`` (field → (low, high), drawn uniformly from the env's generator),
+    ``sensors`` (SensorParams field overrides) and ``disturbances`` (below). Unknown keys,
+    ill-typed or impossible values, an extension outside the stroke, |θ1| > arm_travel in
+    ``state`` and overrides that would widen the observation bounds raise
+    ``InvalidOptionError`` (a ``ValueError``). Options act in the episode they start: a reset
+    without them gives the constructor's plant, sensors and profile, and no disturbances.
+
+    ## Disturbances
+    ``options["disturbances"]``: a list of mappings, times [s] of simulated time since the
+    reset (simulated backend only; ``rip_env.disturbances`` and ``docs/disturbances.md`` give
+    every rule):
+
+    - ``{"kind": "tap", "time": t, "impulse": J}``: impulse J [N·m·s] on the pendulum joint,
+      the exact velocity jump Δ[θ̇1, θ̇2] = M(θ2, d)⁻¹·[0, J] at the start of the first
+      control period from t;
+    - ``{"kind": "current_pulse", "time": t, "duration": τ, "current": A}``: A [A] added to
+      the command, before the saturation, in the periods that start in [t, t + τ);
+    - ``{"kind": "torque_noise", "std": s, "time": 0, "duration": None, "joint": "arm"}``:
+      white torque N(0, s²) [N·m] per period on ``"arm"`` or ``"pendulum"``, drawn from the
+      env's generator, applied as the impulse τ·control_dt at the period's start;
+    - ``{"kind": "sensor_dropout", "time": t, "duration": τ}``: measurements taken in
+      [t, t + τ) repeat the previous θ1, θ2 readings;
+    - ``{"kind": "sensor_delay", "time": t, "duration": τ, "delay": δ}``: measurements taken
+      in [t, t + τ) report the readings of δ earlier (a whole number of periods);
+    - ``{"kind": "drift", "param": p, "rate": r, "time": 0}``: friction p (``arm_viscous``,
+      ``pendulum_viscous``, ``arm_coulomb``) times max(0, 1 + r·(t' − t)) from each period
+      start t' >= t.
+
+    Keys shown with a value are optional with that default. Unknown kinds or keys, missing
+    keys, non-numbers, NaN, negative times, non-positive durations and a delay that is not a
+    whole number of periods raise ``InvalidOptionError`` naming the spec and the key. An
+    episode without disturbances runs exactly as before (no ``disturbance`` info key).
 
     ## Info
     Every step: ``time`` [s], ``extension_target`` [m]. Simulated backend also: ``sigma`` (true
     σ at the true extension, shape (6,)), ``extension`` (true d [m]), ``extension_rate`` [m/s],
-    ``state`` (true [θ1, θ̇1, θ2, θ̇2]) and ``current`` (true motor current [A]). Hardware
-    backend instead: ``flags`` (device status bits) and ``link`` (fault counters of the bridge,
-    ``docs/hardware.md``).
+    ``state`` (true [θ1, θ̇1, θ2, θ̇2]) and ``current`` (true motor current [A]); ``sigma``
+    includes drifting frictions. Hardware backend instead: ``flags`` (device status bits) and
+    ``link`` (fault counters of the bridge, ``docs/hardware.md``). In an episode with
+    disturbances, ``disturbance``: what the last control period applied (at the reset:
+    nothing), a dict of ``active`` (bool per spec: the specs that acted), ``current`` [A]
+    (pulses), ``torque`` [N·m] (noise, [arm, pendulum]), ``tap`` [N·m·s], ``velocity_jump``
+    [rad/s] (Δ[θ̇1, θ̇2] of taps and noise), ``dropout`` (bool), ``delay`` [s] (of this
+    measurement) and ``friction`` ([arm_viscous, pendulum_viscous, arm_coulomb] in effect).
 
     ## Version history
     - v0: initial release.
@@ -314,6 +348,7 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         self._obs = np.zeros(self.observation_space.shape, dtype=np.float32)
         self._u = 0.0
         self._renderer: Any = None
+        self._disturbances: Disturbances | None = None
 
     # ------------------------------------------------------------------ construction
     def _make_backend(
@@ -442,7 +477,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             raise InvalidOptionError(
                 f"unknown reset option(s) {unknown}; expected some of {list(RESET_OPTIONS)}"
             )
-        sim_only = [k for k in ("params", "randomize", "sensors", "state") if k in options]
+        sim_only = [
+            k for k in ("params", "randomize", "sensors", "state", "disturbances") if k in options
+        ]
         overrides = self._backend.plant_overrides
         if sim_only and not overrides:
             raise InvalidOptionError(
@@ -450,6 +487,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             )
         params, sensors = self._episode_plant(options)
         self._check_within_space(params, sensors)
+        # Validated before the episode's profile, state and plant are set.
+        specs = parse_disturbances(options.get("disturbances"))
+        self._disturbances = Disturbances(specs, self.control_dt, params) if specs else None
         self._episode_params = params
         self._profile = parse_extension(
             options.get("extension", self._default_extension), params.stroke, self.np_random
@@ -462,6 +502,8 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         self._last = m
         self._u = 0.0
         self._elapsed = 0
+        if self._disturbances is not None:
+            self._disturbances.start((m.theta1, m.theta2, m.current, m.extension))
         self._fill_obs(m, 0.0, 0.0)
         self._frames = []
         if self.render_mode in ("human", "rgb_array_list"):
@@ -501,6 +543,9 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
                 self._sigma = sigma(self._episode_params, d)
                 self._sigma_d, self._sigma_for = d, self._episode_params
             info["sigma"] = self._sigma.copy()
+            if self._disturbances is not None and self._disturbances.drifts:
+                # σ4, σ5, σ6 of the drifting frictions: the coefficients the plant runs with.
+                info["sigma"][3:6] = self._backend.state().c[K_S4:K_S6 + 1]  # type: ignore[attr-defined]
             info["extension"] = d
             info["extension_rate"] = truth.extension_rate
             info["state"] = truth.state
@@ -509,6 +554,8 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
             info["flags"] = m.flags
             # A hardware backend adds its link counters (docs/hardware.md).
             info.update(self._backend.extra_info())
+        if self._disturbances is not None:
+            info["disturbance"] = self._disturbances.info()
         return info
 
     @staticmethod
@@ -542,10 +589,22 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         if prev is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         u_cmd = self._command(action)
+        dist = self._disturbances
+        if dist is not None:
+            # Drift, impulses and the pulse current of this period (rip_env.disturbances).
+            st = self._backend.state()  # type: ignore[attr-defined]  (simulated: reset checked)
+            offset = dist.before_step(self._elapsed, self.np_random, st.c, st.x, st.ext)
+            if offset:
+                u_cmd += offset
         i_max = self._episode_params.current_max
         u = min(max(u_cmd, -i_max), i_max)
         target = self._profile.target(prev.time)
         m = self._backend.step(u, target)
+        if dist is not None and dist.sensors:
+            th1, th2, i, d = dist.measure(
+                self._elapsed + 1, (m.theta1, m.theta2, m.current, m.extension)
+            )
+            m = Measurement(m.time, th1, th2, i, d, m.flags)
         # Observation (backward differences), reward and termination: rip_env.task, shared
         # with the vector env and every backend.
         reward, terminated = evaluate(
