@@ -9,11 +9,24 @@ differ between runs.
 The agent sees the env's observation only. What it exposes for inspection is read after each
 ``predict`` through ``getattr``, so agents without it still run: ``sigma_hat`` (6 numbers),
 ``gain`` (F, 4 numbers), ``phase`` (any value; recorded by its ``str``).
+
+Every agent is built from the nominal ``PlantParams()``. The one exception: in an episode whose
+plant differs from the nominal one (``EpisodeSpec.tell_truth``, set by the severity families
+that change the plant, ``benchmarks.severity``), the agents of ``TRUTH_AGENTS`` (the oracle)
+are built from the episode's true parameters (``env.unwrapped.episode_params``, read by this
+harness after the reset), and the result says so (``EpisodeResult.told``). No other agent is
+given the truth; ``info`` is read for the metrics only.
+
+Excitation cost: for an agent whose ``phase`` is one of ``ESTIMATION_PHASES`` during part of a
+balance episode (the self-tuning agent's estimation windows), the ISE of θ2 is split into the
+samples inside and outside those windows (``ise_window``, ``ise_outside`` [rad² s], with the
+window time ``window_time`` [s]).
 """
 
 from __future__ import annotations
 
 import importlib
+import inspect
 import math
 import time
 from dataclasses import dataclass, field
@@ -42,6 +55,15 @@ CONVERGENCE_TOL = 0.05
 EXTENSION_SETTLED_TOL = 1e-3
 """The extension has stopped moving once it stays within 1 mm of its final value [m]."""
 
+TRUTH_AGENTS: frozenset[str] = frozenset({"oracle-lqr"})
+"""Agents told the episode's true plant where it differs from the nominal (module docstring)."""
+ESTIMATION_PHASES: frozenset[str] = frozenset({"estimate", "identify"})
+"""``phase`` values that mark an estimation window (``agents.self_tuning``)."""
+UP_THETA2 = 0.2
+"""|θ2| [rad] from upright allowed over the last ``UP_WINDOW`` s of a swing-up episode."""
+UP_WINDOW = 1.0
+"""Final window of a swing-up episode that must stay up [s]."""
+
 METRIC_NAMES: tuple[str, ...] = (
     "success",
     "time_upright",
@@ -52,6 +74,9 @@ METRIC_NAMES: tuple[str, ...] = (
     "sigma_error",
     "t_converge",
     "redesigns",
+    "window_time",
+    "ise_window",
+    "ise_outside",
 )
 """Per-episode metrics (``EpisodeResult.metrics``), in table order."""
 
@@ -97,6 +122,14 @@ class EpisodeSpec:
     """Reset options that replace the scenario's, as (key, value) pairs: e.g. ``("params",
     {...})`` for a plant that differs from the nominal one (``benchmarks/families.py``), or
     ``("extension", {...})`` for a per-episode profile."""
+    task: str = "balance"
+    """The env's task (``"balance"`` or ``"swingup"``)."""
+    family: str = ""
+    """Severity family of the episode (``benchmarks.severity``), ``""`` for a scenario."""
+    level: float = math.nan
+    """Severity level within ``family``."""
+    tell_truth: bool = False
+    """Build ``TRUTH_AGENTS`` from the episode's true parameters (a family that changes the plant)."""
 
 
 @dataclass
@@ -118,6 +151,8 @@ class EpisodeResult:
     final: dict[str, list[float]] = field(default_factory=dict)
     """At the last step: ``sigma`` (true σ, 6), ``extension`` ([d] m), and where the agent has
     them ``sigma_hat`` (6) and ``gain`` (F, 4)."""
+    told: str = "nominal"
+    """What the agent was built from: ``"nominal"`` or ``"true plant"`` (``TRUTH_AGENTS``)."""
 
 
 def nominal_params() -> PlantParams:
@@ -157,23 +192,42 @@ def model_path(name: str) -> str | None:
     return None
 
 
-def build_agent(spec: AgentSpec) -> Agent:
-    """A fresh agent for ``spec`` (``AgentSpec.name``'s four forms)."""
+def _factory(spec: AgentSpec) -> Any:
     kind = agent_kind(spec.name)
+    if kind not in ("registry", "factory"):
+        return None
+    module, _, attr = (AGENTS[spec.name] if kind == "registry" else spec.name).partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def can_run_task(spec: AgentSpec, task: str) -> bool:
+    """Whether the agent can run ``task``: every agent balances; only a factory that declares a
+    ``task`` parameter (``self-tuning``'s pipeline, ``swingup-fixed-lqr``) is given another."""
+    if task == "balance":
+        return True
+    factory = _factory(spec)
+    return factory is not None and "task" in inspect.signature(factory).parameters
+
+
+def build_agent(spec: AgentSpec, params: PlantParams | None = None, task: str | None = None) -> Agent:
+    """A fresh agent for ``spec`` (``AgentSpec.name``'s four forms), designed from ``params``
+    (default the nominal plant) for ``task`` (passed only to factories that declare it)."""
+    kind = agent_kind(spec.name)
+    params = nominal_params() if params is None else params
     if kind == "reference":
-        return ReferenceLQR(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params())
+        return ReferenceLQR(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=params)
     if kind == "registry":
         return make_agent(
-            spec.name, obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params(),
+            spec.name, obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=params, task=task,
             **dict(spec.kwargs),
         )
     if kind == "model":
         from agents.policy import load_agent
 
         return load_agent(str(model_path(spec.name)), obs_mode=spec.obs_mode, control_dt=spec.control_dt)
-    module, _, attr = spec.name.partition(":")
-    factory = getattr(importlib.import_module(module), attr)
-    return factory(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=nominal_params())
+    factory = _factory(spec)
+    kw: dict[str, Any] = {"task": task} if task is not None and "task" in inspect.signature(factory).parameters else {}
+    return factory(obs_mode=spec.obs_mode, control_dt=spec.control_dt, params=params, **kw)
 
 
 def known_agents() -> list[str]:
@@ -236,11 +290,13 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
             f"duration: expected at least one control period ({dt} s), found {spec.duration!r} s"
         )
     env = gym.make(ENV_ID, obs_mode=spec.agent.obs_mode, control_dt=dt, max_episode_steps=n_max,
-                   episode_seconds=None)
-    agent = build_agent(spec.agent)
+                   episode_seconds=None, task=spec.task)
     options = scenario.reset_options()
     options.update(dict(spec.options))
     obs, info = env.reset(seed=spec.seed, options=options)
+    told = "true plant" if spec.tell_truth and spec.agent.name in TRUTH_AGENTS else "nominal"
+    # the truth is read here, by the harness, and handed only to TRUTH_AGENTS
+    agent = build_agent(spec.agent, env.unwrapped.episode_params if told != "nominal" else None, spec.task)
     agent.reset()
     push = disturbance(scenario, n_max, dt)
     pushed = bool(np.any(push))
@@ -311,8 +367,13 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
             break
     env.close()
 
+    success = not terminated
+    if spec.task == "swingup":
+        tail = theta2[max(0, n - int(round(UP_WINDOW / dt))):n]
+        wrapped = np.abs(np.remainder(tail + np.pi, 2 * np.pi) - np.pi)
+        success = success and n == n_max and bool(np.all(wrapped < UP_THETA2))
     m: dict[str, float] = {
-        "success": 0.0 if terminated else 1.0,
+        "success": 1.0 if success else 0.0,
         "time_upright": metrics.time_upright(n, dt),
         "ise_theta2": metrics.integral_square(theta2[:n], dt),
         "rms_theta1": metrics.rms(theta1[:n]),
@@ -321,7 +382,16 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
         "sigma_error": math.nan,
         "t_converge": math.nan,
         "redesigns": math.nan,
+        "window_time": math.nan,
+        "ise_window": math.nan,
+        "ise_outside": math.nan,
     }
+    window_codes = [i for i, p in enumerate(phase_names) if p in ESTIMATION_PHASES]
+    if phase is not None and spec.task == "balance" and window_codes and n:
+        inside = np.isin(phase[:n], window_codes)
+        m["window_time"] = float(np.count_nonzero(inside) * dt)
+        m["ise_window"] = metrics.integral_square(theta2[:n][inside], dt)
+        m["ise_outside"] = metrics.integral_square(theta2[:n][~inside], dt)
     if sigma_hat is not None and n:
         err = metrics.relative_error(sigma_hat[:n], sigma[:n])
         m["sigma_error"] = float(err[-1])
@@ -360,4 +430,5 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
         trajectory=trajectory,
         phases=phase_names,
         final=final,
+        told=told,
     )

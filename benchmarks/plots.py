@@ -6,6 +6,8 @@
   (``Scenario.pushes``) are marked by dotted red lines.
 - ``metrics_figure``: success rate, mean time upright, ISE of θ2 and RMS current across
   agents, grouped by scenario.
+- ``survival_figure``: the severity families' survival-vs-severity curves with Wilson
+  intervals (``benchmarks.robustness``).
 """
 
 from __future__ import annotations
@@ -144,5 +146,49 @@ def metrics_figure(
     fig.suptitle("benchmark metrics by scenario († knows the true σ: an upper bound)", fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.93))
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def survival_figure(
+    table: dict[tuple[str, str], Any], families: Sequence[Any], agents: Sequence[str], path: Path,
+    bounds: frozenset[str] = frozenset(), dpi: int = 110,
+) -> Path:
+    """Write the survival-vs-severity curves: one panel per family, success rate per level with
+    its Wilson 95 % interval, one line per agent (``benchmarks.robustness.cells`` gives
+    ``table``; an n/a agent has no line in that panel)."""
+    from benchmarks import stats
+
+    colors = _colors(agents)
+    n = len(families)
+    fig, axes = plt.subplots(1, n, figsize=(3.2 * n, 3.2), squeeze=False)
+    for ax, f in zip(axes[0], families):
+        idx = np.arange(len(f.levels))
+        for j, a in enumerate(agents):
+            c = table.get((a, f.name))
+            if c is None or not c.applicable:
+                continue
+            ks = [c.levels.get(lv, (0, 0)) for lv in f.levels]
+            rate = np.array([k / m if m else np.nan for k, m in ks])
+            ci = np.array([stats.wilson(k, m) if m else (np.nan, np.nan) for k, m in ks])
+            off = (j - (len(agents) - 1) / 2) * 0.05
+            ax.errorbar(idx + off, 100 * rate, yerr=[100 * (rate - ci[:, 0]), 100 * (ci[:, 1] - rate)],
+                        color=colors[a], marker="o", ms=3, capsize=2, lw=1.2,
+                        ls="--" if a in bounds else "-", label=f"{a} †" if a in bounds else a)
+        ax.axhline(90, color="0.6", lw=0.8, ls=":")
+        ax.set_xticks(idx, [f"{v:g}" for v in f.levels])
+        ax.set_xlabel(f"{f.name} [{f.unit}]", fontsize=9)
+        ax.set_ylim(-5, 105)
+        ax.grid(True, alpha=0.3)
+    axes[0][0].set_ylabel("success [%] (Wilson 95 %)")
+    handles, labels = [], []
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.88))
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path

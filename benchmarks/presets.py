@@ -1,20 +1,23 @@
-"""Benchmark presets: which agents, scenarios, seeds and horizon a run covers.
+"""Benchmark presets: which agents, severity families, scenarios, seeds and horizon a run covers.
 
-=========  ===========================================  =====  =======  ==================
-preset     scenarios                                    seeds  horizon  purpose
-=========  ===========================================  =====  =======  ==================
-default    the eight of the README                      10     20 s     the README table,
-                                                                        < 5 min on 2 cores
-full       the eight                                    30     20 s     the complete grid
-tiny       the eight                                    1      6 s      tests, smoke runs:
-                                                                        every scenario's
-                                                                        first event (≤ 5 s)
-                                                                        happens
-=========  ===========================================  =====  =======  ==================
+=========  ==================  ================  =====  ==========  ==========================
+preset     families            scenarios         seeds  horizon     purpose
+=========  ==================  ================  =====  ==========  ==========================
+default    the five, every     none              10     the         the README table (v2),
+           level                                        family's    ≤ 5 min on 2 cores
+scenarios  none                the eight of the  10     20 s        the v1 table (fixed
+                               README                               scenarios)
+full       the five            the eight         30     as above    the complete grid
+tiny       the five, mildest   the eight         1      6 s; fam.   tests, smoke runs: every
+           and hardest level                            ≤ 3 s       scenario's first event
+                                                                    (≤ 5 s) happens
+=========  ==================  ================  =====  ==========  ==========================
 
 Every preset compares the same agents: the fixed nominal LQR, the self-tuning LQR, the PPO
-and SAC policies, and the oracle LQR (redesigned from the true σ at every sample: an upper
-bound, not a competitor). Command-line flags override any field.
+and SAC policies, and the oracle LQR (redesigned from σ at the measured extension; told the
+episode's true plant in the families that change it: an upper bound, not a competitor), plus
+``swingup-fixed-lqr`` in the swing-up family only (``TASK_AGENTS``: the swing-up counterpart of
+fixed-lqr, so that the family compares two agents). Command-line flags override any field.
 """
 
 from __future__ import annotations
@@ -27,6 +30,10 @@ AGENTS_COMPARED: tuple[str, ...] = ("fixed-lqr", "self-tuning", "ppo", "sac", "o
 """Agents of every preset, in table order."""
 BOUND_AGENTS: frozenset[str] = frozenset({"oracle-lqr"})
 """Agents that know the true σ: shown as an upper bound, not a competitor."""
+TASK_AGENTS: tuple[str, ...] = ("swingup-fixed-lqr",)
+"""Agents run only in the families whose task is not ``"balance"`` (``swingup``)."""
+ALL_FAMILIES: tuple[str, ...] = ("mismatch", "extension-speed", "sensors", "swingup", "taps")
+"""The severity families (``benchmarks.severity``), in table order."""
 README_SCENARIOS: tuple[str, ...] = (
     "nominal", "long", "ramp", "step", "periodic", "random-steps", "step-push", "sensor-stress",
 )
@@ -41,9 +48,17 @@ class Preset:
     scenarios: tuple[str, ...]
     seeds: tuple[int, ...]
     duration: float
-    """Episode horizon [s]."""
+    """Episode horizon of the scenarios [s] (each family has its own)."""
     record_period: float = 0.005
     """Sample period of the plotted trajectories [s]."""
+    families: tuple[str, ...] = ()
+    """Severity families (``benchmarks.severity``)."""
+    task_agents: tuple[str, ...] = TASK_AGENTS
+    """Agents added in the families of another task than balance (``TASK_AGENTS``)."""
+    family_ends_only: bool = False
+    """Run only the mildest and the hardest level of each family."""
+    family_horizon: float | None = None
+    """Cap on the families' episode horizons [s] (``None``: each family's own)."""
 
     def with_overrides(
         self,
@@ -51,6 +66,7 @@ class Preset:
         scenarios: tuple[str, ...] | None = None,
         seeds: tuple[int, ...] | None = None,
         duration: float | None = None,
+        families: tuple[str, ...] | None = None,
     ) -> Preset:
         """A copy with the given fields replaced (``None`` keeps the preset's)."""
         changes: dict[str, object] = {}
@@ -62,15 +78,20 @@ class Preset:
             changes["seeds"] = seeds
         if duration is not None:
             changes["duration"] = duration
+        if families is not None:
+            changes["families"] = families
         return replace(self, **changes)
 
 
 PRESETS: dict[str, Preset] = {
-    "default": Preset("default", AGENTS_COMPARED, README_SCENARIOS, tuple(range(10)), 20.0),
-    "full": Preset("full", AGENTS_COMPARED, README_SCENARIOS, tuple(range(30)), 20.0),
+    "default": Preset("default", AGENTS_COMPARED, (), tuple(range(10)), 20.0, families=ALL_FAMILIES),
+    "scenarios": Preset("scenarios", AGENTS_COMPARED, README_SCENARIOS, tuple(range(10)), 20.0),
+    "full": Preset("full", AGENTS_COMPARED, README_SCENARIOS, tuple(range(30)), 20.0, families=ALL_FAMILIES),
     # 6 s: one second past the latest first event of the README scenarios (the steps at 5 s,
-    # benchmarks.scenarios.first_event), so no tiny row is an episode where nothing happened.
-    "tiny": Preset("tiny", AGENTS_COMPARED, README_SCENARIOS, (0,), 6.0),
+    # benchmarks.scenarios.first_event), so no tiny row is an episode where nothing happened;
+    # the families' first events are at ≤ 2 s.
+    "tiny": Preset("tiny", AGENTS_COMPARED, README_SCENARIOS, (0,), 6.0, families=ALL_FAMILIES,
+                   family_ends_only=True, family_horizon=3.0),
 }
 
 

@@ -52,10 +52,12 @@ def summarize(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
     """One row per (agent, scenario), in the order the cells first appear in ``results``."""
     cells: dict[tuple[str, str], list[EpisodeResult]] = {}
     for r in results:
+        if r.spec.family:
+            continue  # severity families: benchmarks.robustness
         cells.setdefault((r.spec.agent.name, r.spec.scenario), []).append(r)
     rows = []
     for (agent, scenario), rs in cells.items():
-        col = {k: [r.metrics[k] for r in rs] for k in METRIC_NAMES}
+        col = {k: [r.metrics.get(k, math.nan) for r in rs] for k in METRIC_NAMES}
         latency = np.sum([r.latency for r in rs], axis=0)
         t_conv = [v for v in col["t_converge"] if math.isfinite(v)]
         has_estimate = any(math.isfinite(v) for v in col["sigma_error"])
@@ -209,8 +211,12 @@ def episode_rows(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
     for r in results:
         row: dict[str, Any] = {
             "agent": r.spec.agent.name,
+            "family": r.spec.family,
+            "level": r.spec.level,
             "scenario": r.spec.scenario,
             "seed": r.spec.seed,
+            "task": r.spec.task,
+            "told": r.told,
             "duration": r.spec.duration,
             "obs_mode": r.spec.agent.obs_mode,
             "control_dt": r.spec.agent.control_dt,

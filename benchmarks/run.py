@@ -1,14 +1,17 @@
 #!/usr/bin/env python
 """Compare the project's agents on the extensible rotary pendulum.
 
-``python benchmarks/run.py`` runs the default preset (every agent × the eight README
-scenarios × 10 seeds, 20 s episodes), prints the comparison in markdown and writes into
-``--out`` (default ``results/benchmark/``):
+``python benchmarks/run.py`` runs the default preset (every agent × the five severity
+families of ``benchmarks.severity`` × every level × 10 paired seeds), prints the comparison in
+markdown and writes into ``--out`` (default ``results/benchmark/``):
 
-- ``table.md``: the printed report;
+- ``table.md``: the printed report: the robustness scores and per-family survival with 95 %
+  intervals first (``benchmarks.robustness``), then the fixed scenarios' tables, if any;
 - ``summary.csv``: one row per agent and scenario; ``episodes.csv``: one row per episode;
-- ``results.json``: the configuration, notes, summary and episodes;
-- ``timeseries_<scenario>.png``: the first seed's episode of every agent;
+- ``results.json``: the versioned results file (``benchmarks.results_file``; compare two
+  with ``python benchmarks/compare.py A.json B.json``);
+- ``survival.png``: survival-vs-severity curves of every family;
+- ``timeseries_<scenario>.png``: the first seed's episode of every agent (scenarios);
 - ``metrics.png``: the key metrics across agents and scenarios.
 
 ``--agents`` takes registry names, ``module:factory`` (your own agent factory, called as the
@@ -37,17 +40,28 @@ if __package__ in (None, ""):
     sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import datetime  # noqa: E402
+import math  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from benchmarks import report  # noqa: E402
-from benchmarks.episode import EpisodeSpec, agent_kind, known_agents, resolve_agent  # noqa: E402
+from benchmarks import report, results_file, robustness, severity  # noqa: E402
+from benchmarks.episode import (  # noqa: E402
+    TRUTH_AGENTS,
+    AgentSpec,
+    EpisodeResult,
+    EpisodeSpec,
+    agent_kind,
+    can_run_task,
+    known_agents,
+    resolve_agent,
+)
 from benchmarks.executors import EXECUTORS, run_grid  # noqa: E402
-from benchmarks.presets import BOUND_AGENTS, PRESETS, get_preset  # noqa: E402
+from benchmarks.presets import BOUND_AGENTS, PRESETS, Preset, get_preset  # noqa: E402
 from benchmarks.scenarios import SCENARIOS, Scenario, help_text, load_scenarios  # noqa: E402
 from rip_env.errors import InvalidOptionError  # noqa: E402
 
@@ -83,7 +97,8 @@ def _names(values: Sequence[str] | None) -> tuple[str, ...] | None:
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface (``--help`` lists the presets and the scenarios)."""
     presets = "\n".join(
-        f"  {p.name:<8} {len(p.scenarios)} scenarios × {len(p.seeds)} seeds × {p.duration:g} s"
+        f"  {p.name:<9} {len(p.families)} families, {len(p.scenarios)} scenarios × {p.duration:g} s; "
+        f"{len(p.seeds)} seeds"
         for p in PRESETS.values()
     )
     parser = argparse.ArgumentParser(
@@ -91,9 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmark the agents of rip_env on RotaryPendulumExtensible-v0.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=(
-            f"presets:\n{presets}\n\nscenarios:\n{help_text()}\n\n"
+            f"presets:\n{presets}\n\nfamilies:\n{severity.help_text()}\n\nscenarios:\n{help_text()}\n\n"
             f"agents: {', '.join(known_agents())}\n"
-            "  (oracle-lqr knows the true σ: an upper bound; reference-lqr is the benchmark's\n"
+            "  (oracle-lqr is told the true plant where a family changes it: an upper bound;\n"
+            "  reference-lqr is the benchmark's\n"
             "  own nominal LQR for tests, not in any preset), or mypkg.mod:factory, or a\n"
             "  model path (runs/ppo-seed0/ppo.zip with its .json)\n\n"
             "Needs a checkout of the repository (benchmarks/ is not part of the installed\n"
@@ -110,12 +126,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scenarios", nargs="+", metavar="NAME",
                         help="scenarios to run, comma- or space-separated (default: the preset's, or "
                              "every scenario of --scenario-file)")
+    parser.add_argument("--families", nargs="+", metavar="NAME",
+                        help="severity families to run, comma- or space-separated, or 'none' (default: "
+                             "the preset's; none when --scenarios or --scenario-file is given)")
     parser.add_argument("--scenario-file", type=Path, metavar="FILE.yml",
                         help="YAML mapping of scenario name → {extension, description, sensors, pushes}")
     parser.add_argument("--seeds", type=parse_seeds, metavar="N|LIST|RANGE",
                         help="seeds: a count (10 → 0..9), a list (3,7) or a range (10-19)")
     parser.add_argument("--duration", type=float, metavar="SECONDS",
-                        help="episode horizon [s] (default: the preset's)")
+                        help="episode horizon of the scenarios [s] (default: the preset's; each family "
+                             "has its own)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help="output folder (default: %(default)s)")
     parser.add_argument("--executor", default="local", choices=list(EXECUTORS),
@@ -148,6 +168,43 @@ def make_specs(
     return specs
 
 
+def make_family_specs(
+    agents: Sequence[AgentSpec], task_agents: Sequence[AgentSpec], families: Sequence[severity.SeverityFamily],
+    seeds: Sequence[int], preset: Preset, first_index: int = 0,
+) -> tuple[list[EpisodeSpec], set[tuple[str, str]]]:
+    """The family grid (family-major, then level, agent, seed) and the (agent, family) pairs
+    that are n/a (the agent cannot run the family's task). ``task_agents`` run only in the
+    families whose task is not balance."""
+    specs: list[EpisodeSpec] = []
+    not_applicable: set[tuple[str, str]] = set()
+    for f in families:
+        levels = (f.levels[0], f.levels[-1]) if preset.family_ends_only else f.levels
+        duration = f.duration if preset.family_horizon is None else min(f.duration, preset.family_horizon)
+        runs = [a for a in [*agents, *(task_agents if f.task != "balance" else ())]]
+        for a in runs:
+            if not can_run_task(a, f.task):
+                not_applicable.add((a.name, f.name))
+        for lv in levels:
+            name = f"{f.name}@{lv:g}"
+            scenario = Scenario(name, f"{f.description}: {lv:g} {f.unit}", {"profile": "constant", "value": 0.0})
+            for a in runs:
+                if (a.name, f.name) in not_applicable:
+                    continue
+                for seed in seeds:
+                    specs.append(EpisodeSpec(
+                        first_index + len(specs), a, name, seed, duration, scenario_def=scenario,
+                        options=tuple(f.options(lv, seed).items()), task=f.task, family=f.name, level=lv,
+                        tell_truth=f.changes_plant,
+                    ))
+    return specs, not_applicable
+
+
+def _outcomes(results: Sequence[EpisodeResult]) -> list[robustness.Outcome]:
+    return [robustness.Outcome(r.spec.agent.name, r.spec.family, r.spec.level, r.spec.seed,
+                               bool(r.metrics["success"] == 1.0), dict(r.metrics))
+            for r in results if r.spec.family]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; returns the exit status (0, or 2 when nothing could run)."""
     parser = build_parser()
@@ -164,8 +221,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     chosen = _names(args.scenarios)
     if chosen is None and extra:
         chosen = tuple(extra)
+    fam_names = _names(args.families)
+    if fam_names == ("none",):
+        fam_names = ()
+    elif fam_names is None and chosen is not None:
+        fam_names = ()
+    if fam_names is not None and chosen is None:
+        chosen = ()
+    unknown_families = [f for f in fam_names or () if f not in severity.FAMILIES]
+    if unknown_families:
+        parser.error(f"--families: expected names from {list(severity.FAMILIES)} or 'none', found {unknown_families}")
     preset = get_preset(args.preset).with_overrides(
         agents=_names(args.agents), scenarios=chosen, seeds=args.seeds, duration=args.duration,
+        families=fam_names,
     )
     unknown_scenarios = [s for s in preset.scenarios if s not in scenarios]
     if unknown_scenarios:
@@ -201,52 +269,102 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: no agent could be built; nothing to run", file=sys.stderr)
         return 2
 
+    families = [severity.get_family(f) for f in preset.families]
+    skipped: dict[str, str] = {}
+    for f in families:
+        why = severity.available(f) if f.needs_option else None
+        if why is not None:
+            skipped[f.name] = why
+            print(f"note: {why}", flush=True)
+    task_specs = []
+    if any(f.task != "balance" for f in families if f.name not in skipped):
+        for name in preset.task_agents:
+            if name in preset.agents:
+                continue
+            spec, note = resolve_agent(name)
+            if spec is None:
+                notes.append(str(note))
+            else:
+                task_specs.append(spec)
     specs = make_specs(agent_specs, preset.scenarios, preset.seeds, preset.duration,
                        preset.record_period, extra)
+    fam_specs, not_applicable = make_family_specs(
+        agent_specs, task_specs, [f for f in families if f.name not in skipped], preset.seeds, preset, len(specs))
     print(
-        f"{len(agent_specs)} agents × {len(preset.scenarios)} scenarios × {len(preset.seeds)} "
-        f"seeds × {preset.duration:g} s = {len(specs)} episodes on {args.executor} "
-        f"({args.workers} workers)",
+        f"{len(agent_specs)} agents × ({len(preset.scenarios)} scenarios × {preset.duration:g} s + "
+        f"{len(families) - len(skipped)} families) × {len(preset.seeds)} seeds = {len(specs) + len(fam_specs)} "
+        f"episodes on {args.executor} ({args.workers} workers)",
         flush=True,
     )
     grid_start = time.perf_counter()
-    results = run_grid(specs, args.executor, args.workers, args.ray_address, progress=not args.quiet)
+    # the longest episodes (swing-up, the self-tuning agent's) first, so that no worker is left
+    # with a long one at the end
+    grid = sorted(specs + fam_specs, key=lambda e: -e.duration)
+    done = run_grid(grid, args.executor, args.workers, args.ray_address, progress=not args.quiet)
+    by_index = {r.spec.index: r for r in done}
+    results = [by_index[e.index] for e in specs]
+    fam_results = [by_index[e.index] for e in fam_specs]
     grid_seconds = time.perf_counter() - grid_start
-    for r in results:
+    for r in [*results, *fam_results]:
         if r.error:
             notes.append(f"{r.spec.agent.name} / {r.spec.scenario} / seed {r.spec.seed}: {r.error}")
 
     rows = report.summarize(results)
     header = (
-        f"## Benchmark: preset {preset.name}, {len(preset.seeds)} seeds × {preset.duration:g} s "
-        f"per episode\n\nCommand: `python benchmarks/run.py"
+        f"## Benchmark: preset {preset.name}, {len(preset.seeds)} paired seeds"
+        + (f"; scenarios {preset.duration:g} s per episode" if preset.scenarios else "")
+        + f"\n\nCommand: `python benchmarks/run.py"
         + (f" {' '.join(argv)}" if argv else (" " + " ".join(sys.argv[1:]) if sys.argv[1:] else ""))
         + "`"
     )
-    descriptions = {name: scenarios[name].description for name in preset.scenarios}
-    text = report.markdown_report(rows, descriptions, BOUND_AGENTS, header, notes)
+    told = {a.name: ("true plant where it changes" if a.name in TRUTH_AGENTS else "nominal")
+            for a in [*agent_specs, *task_specs]}
+    all_agents = [a.name for a in [*agent_specs, *task_specs]]
+    outcomes = _outcomes(fam_results)
+    parts = [header]
+    if families:
+        parts.append(robustness.markdown(outcomes, families, all_agents, not_applicable, told, skipped).rstrip())
+    if results:
+        descriptions = {name: scenarios[name].description for name in preset.scenarios}
+        parts.append(report.markdown_report(rows, descriptions, BOUND_AGENTS, "", notes).rstrip())
+    elif notes:
+        parts.append("\n".join(f"> {n}" for n in notes))
+    text = "\n\n".join(parts) + "\n"
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "table.md").write_text(text)
     report.write_csv(out / "summary.csv", rows)
-    report.write_csv(out / "episodes.csv", report.episode_rows(results))
+    report.write_csv(out / "episodes.csv", report.episode_rows([*results, *fam_results]))
     figures: list[Path] = []
     if not args.no_plots:
         from benchmarks import plots
 
+        live = [f for f in families if f.name not in skipped]
+        if live:
+            table = robustness.cells(outcomes, live, all_agents, not_applicable)
+            figures.append(plots.survival_figure(table, live, all_agents, out / "survival.png", BOUND_AGENTS))
         for scenario in preset.scenarios:
             rep = [r for r in results if r.spec.scenario == scenario and r.trajectory is not None]
             title = f"{scenario}: {scenarios[scenario].description} (seed {preset.seeds[0]})"
             figures.append(plots.timeseries_figure(rep, title, out / f"timeseries_{scenario}.png",
                                                    BOUND_AGENTS))
-        figures.append(plots.metrics_figure(rows, out / "metrics.png", BOUND_AGENTS))
+        if rows:
+            figures.append(plots.metrics_figure(rows, out / "metrics.png", BOUND_AGENTS))
     total_seconds = time.perf_counter() - started
     report.write_json(
         out / "results.json",
         {
+            **results_file.header(),
+            "agents": [{**dataclasses.asdict(a), "told": told[a.name]} for a in [*agent_specs, *task_specs]],
+            "seeds": list(preset.seeds),
+            "families": [{"name": f.name, "description": f.description, "unit": f.unit, "levels": list(f.levels),
+                          "task": f.task, "changes_plant": f.changes_plant, "duration": f.duration,
+                          "skipped": skipped.get(f.name)} for f in families],
+            "scenarios": list(preset.scenarios),
+            "not_applicable": sorted([list(p) for p in not_applicable]),
+            "robustness": robustness.summary(outcomes, families, all_agents, not_applicable, skipped),
             "preset": preset,
-            "agents": agent_specs,
             "executor": args.executor,
             "workers": args.workers,
             "notes": notes,
@@ -255,14 +373,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "python": platform.python_version(),
             "summary": rows,
-            "episodes": report.episode_rows(results),
+            "episodes": report.episode_rows([*results, *fam_results]),
         },
     )
     print()
     print(text)
     print(f"wrote {out}/table.md, summary.csv, episodes.csv, results.json"
           + (f" and {len(figures)} figures" if figures else ""))
-    print(f"{len(specs)} episodes in {grid_seconds:.1f} s ({total_seconds:.1f} s in all)")
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    print(f"{len(grid)} episodes in {grid_seconds:.1f} s ({total_seconds:.1f} s in all; load average "
+          f"{load[0]:.1f} {load[1]:.1f} {load[2]:.1f})")
     return 0
 
 

@@ -40,7 +40,9 @@ def test_tiny_preset_reports_every_agent_and_scenario(tmp_path: Path, capsys: py
     table = (tmp_path / "table.md").read_text()
     assert table in printed
 
-    overview = table.split("### ")[1]  # the success-rate table comes first
+    # the robustness section (severity families) comes first, then the scenarios' overview
+    assert table.index("### Robustness") < table.index("### Success rate")
+    overview = table.split("### Success rate")[1].split("### ")[0]
     rows = _table_rows(overview)
     assert rows[0][1:] == list(preset.scenarios)
     assert sorted(r[0].rstrip(" †") for r in rows[1:]) == sorted(agents)
@@ -63,6 +65,10 @@ def test_tiny_preset_reports_every_agent_and_scenario(tmp_path: Path, capsys: py
     for s in preset.scenarios:
         assert (tmp_path / f"timeseries_{s}.png").stat().st_size > 10_000
     assert (tmp_path / "metrics.png").stat().st_size > 10_000
+    assert (tmp_path / "survival.png").stat().st_size > 10_000
+    assert payload["format"] == "rip-env-benchmark-results" and payload["version"] == 2
+    assert {e["family"] for e in payload["episodes"]} - {""} == {
+        f["name"] for f in payload["families"] if f["skipped"] is None}
 
 
 def test_an_agent_that_is_not_importable_is_skipped_with_a_note(
