@@ -1,8 +1,12 @@
-"""``OracleLQR``: the upper bound, an LQR redesigned from the true σ at the measured extension.
+"""``OracleLQR``: the upper bound, an LQR redesigned from σ(params, d) at the measured extension d.
 
-It knows the geometry (the nominal ``PlantParams`` it is given), so at every measured
-extension d it can compute σ(params, d) and redesign; what a self-tuning controller has to
-estimate, the oracle reads off the plant's construction. It still sees only the observation
+It knows the geometry (the ``PlantParams`` it is given), so at every measured extension d it
+can compute σ(params, d) and redesign; what a self-tuning controller has to estimate, the
+oracle reads off the plant's construction. It is an upper bound only when ``params`` are the
+plant's true parameters: given the nominal ones on a plant that differs, it is a gain-scheduled
+nominal LQR. The benchmark therefore builds it from the episode's true parameters in every
+family that changes the plant (``benchmarks.episode.TRUTH_AGENTS``; its rows say "told: true
+plant"), and from the nominal ones elsewhere, where they are the truth. It still sees only the observation
 (measured angles and d), so it runs unchanged on the hardware backend as long as the given
 params describe the device. Redesigns happen when the measured d has moved by more than
 ``redesign_tol`` [m] since the last one (a compiled eigenvector-method LQR, tens of µs); with

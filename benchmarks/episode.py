@@ -144,7 +144,8 @@ class EpisodeResult:
     n_steps: int
     terminated: bool
     error: str | None = None
-    """An action the env refused (``InvalidActionError``) ends the episode as a failure."""
+    """An action the env refused (``InvalidActionError``), or an exception the agent raised in
+    ``predict``, ends the episode as a failure; the reason is kept here and in the run's notes."""
     trajectory: dict[str, NDArray[np.float64]] | None = None
     phases: list[str] = field(default_factory=list)
     """Phase names; the trajectory's ``phase`` column holds indices into this list."""
@@ -327,7 +328,12 @@ def run_episode(spec: EpisodeSpec) -> EpisodeResult:
     clock = time.perf_counter_ns
     for k in range(n_max):
         t0 = clock()
-        action, state = agent.predict(obs, state, episode_start, True)
+        try:
+            action, state = agent.predict(obs, state, episode_start, True)
+        except Exception as e:  # noqa: BLE001 — an agent that raises fails its episode, with the reason kept
+            error = f"agent raised {type(e).__name__}: {e}"
+            terminated = True
+            break
         latency_ns[k] = clock() - t0
         episode_start = not_start
         if sigma_hat is not None:

@@ -199,6 +199,15 @@ def make_family_specs(
     return specs, not_applicable
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU time [s] of this process and its finished children (the local
+    workers), so that a run on a loaded machine still says what it cost."""
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def _outcomes(results: Sequence[EpisodeResult]) -> list[robustness.Outcome]:
     return [robustness.Outcome(r.spec.agent.name, r.spec.family, r.spec.level, r.spec.seed,
                                bool(r.metrics["success"] == 1.0), dict(r.metrics))
@@ -297,6 +306,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         flush=True,
     )
     grid_start = time.perf_counter()
+    cpu_start = _cpu_seconds()
     # the longest episodes (swing-up, the self-tuning agent's) first, so that no worker is left
     # with a long one at the end
     grid = sorted(specs + fam_specs, key=lambda e: -e.duration)
@@ -305,6 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     results = [by_index[e.index] for e in specs]
     fam_results = [by_index[e.index] for e in fam_specs]
     grid_seconds = time.perf_counter() - grid_start
+    grid_cpu = _cpu_seconds() - cpu_start
     for r in [*results, *fam_results]:
         if r.error:
             notes.append(f"{r.spec.agent.name} / {r.spec.scenario} / seed {r.spec.seed}: {r.error}")
@@ -369,6 +380,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "workers": args.workers,
             "notes": notes,
             "grid_seconds": grid_seconds,
+            "grid_cpu_seconds": grid_cpu,
+            "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "total_seconds": total_seconds,
             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
             "python": platform.python_version(),
@@ -382,7 +395,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           + (f" and {len(figures)} figures" if figures else ""))
     load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
     print(f"{len(grid)} episodes in {grid_seconds:.1f} s ({total_seconds:.1f} s in all; load average "
-          f"{load[0]:.1f} {load[1]:.1f} {load[2]:.1f})")
+          f"{load[0]:.1f} {load[1]:.1f} {load[2]:.1f}); CPU time of the episodes {grid_cpu:.0f} s "
+          f"(local executor: this process and its workers)")
     return 0
 
 

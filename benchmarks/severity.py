@@ -14,14 +14,16 @@ mismatch           spread s of a seeded plant family around     s = 0.5, 1, 1.5,
                    issue 11's family); d = 0.5 m from the
                    start (the nominal gain's damping there is
                    ζ = 0.035 on the nominal plant)
-extension-speed    drive speed limit [m/s] of a step            1, 2, 4, 8 m/s               bal.
-                   0 → 0.5 m at 0.5 s (acceleration limit
-                   20 s⁻¹ × speed)
+extension-speed    peak speed v of a sinusoidal extension       v = 1, 2, 4, 8 m/s           bal.
+                   d = 0.3 ± 0.3 m (period 2π·0.3 m / v:
+                   1.9, 0.94, 0.47, 0.24 s) from t = 0; drive
+                   limits raised to 10 m/s, 400 m/s²
 sensors            degradation grade: encoders, current noise   1, 2, 3, 4 (table below)     bal.
                    and measurement delay together; step
                    0 → 0.5 m at 0.5 s
-swingup            plant spread s as ``mismatch``, from         s = 0.5, 1, 1.5, 2           swing
-                   hanging (``task="swingup"``), d = 0.4 m
+swingup            extension d held during a swing-up from      d = 0, 0.2, 0.4, 0.55 m      swing
+                   hanging (``task="swingup"``) on a plant of
+                   the ``mismatch`` family at s = 1
 taps               impulse J [N·m·s] on the pendulum joint at   0.01, 0.02, 0.04, 0.08       bal.
                    t = 1 s, d = 0.3 m (the env's
                    ``disturbances`` option)
@@ -36,6 +38,9 @@ env's limit, the arm stays within its travel). A swing-up episode succeeds when 
 horizon and |θ2| (wrapped) stays below 0.2 rad over its last second (``benchmarks.episode
 .UP_THETA2``, ``UP_WINDOW``): caught and held. An agent that cannot swing up (its factory does not take ``task``) is *n/a* in
 ``swingup``, not a failure.
+
+The swing-up levels stop at 0.55 m: at full stroke the measured extension (float32) reads
+0.6000000238 m, which the commissioning pipeline refuses as outside [0, 0.6] (reported).
 
 Which agents are told what: every agent is built from ``PlantParams()`` (the nominal plant),
 except that in a family that changes the plant (``changes_plant``: mismatch, swingup) the
@@ -132,8 +137,9 @@ def _mismatch(level: float, seed: int) -> dict[str, Any]:
 
 
 def _extension_speed(level: float, seed: int) -> dict[str, Any]:
-    return {"params": {"extension_speed_max": float(level), "extension_accel_max": 20.0 * float(level)},
-            "extension": _step(0.5, 0.5)}
+    period = 2.0 * np.pi * 0.3 / float(level)
+    return {"params": {"extension_speed_max": 10.0, "extension_accel_max": 400.0},
+            "extension": {"profile": "sinusoid", "mean": 0.3, "amplitude": 0.3, "period": float(period)}}
 
 
 def _sensors(level: float, seed: int) -> dict[str, Any]:
@@ -144,7 +150,7 @@ def _sensors(level: float, seed: int) -> dict[str, Any]:
 
 
 def _swingup(level: float, seed: int) -> dict[str, Any]:
-    return {"params": spread_params(level, seed), "extension": {"profile": "constant", "value": 0.4}}
+    return {"params": spread_params(1.0, seed), "extension": {"profile": "constant", "value": float(level)}}
 
 
 def _taps(level: float, seed: int) -> dict[str, Any]:
@@ -162,12 +168,12 @@ FAMILIES: dict[str, SeverityFamily] = {
     for f in (
         SeverityFamily("mismatch", "plant spread s × issue 11's ranges (told the nominal); d = 0.5 m",
                        "s", (0.5, 1.0, 1.5, 2.0), 6.0, changes_plant=True),
-        SeverityFamily("extension-speed", "drive speed limit of a step 0 → 0.5 m at 0.5 s", "m/s",
-                       (1.0, 2.0, 4.0, 8.0), 4.0),
+        SeverityFamily("extension-speed", "peak speed of a sinusoidal extension d = 0.3 ± 0.3 m", "m/s",
+                       (1.0, 2.0, 4.0, 8.0), 5.0),
         SeverityFamily("sensors", "sensor grade (encoders 1024 → 128 counts, noise 0.1 → 0.8 A, delay 0 → 1); "
                        "step 0 → 0.5 m at 0.5 s", "grade", (1.0, 2.0, 3.0, 4.0), 4.0),
-        SeverityFamily("swingup", "swing-up from hanging on a plant of spread s (told the nominal), d = 0.4 m", "s",
-                       (0.5, 1.0, 1.5, 2.0), 9.0, task="swingup", changes_plant=True),
+        SeverityFamily("swingup", "swing-up from hanging with the extension held at d, plant of spread 1 "
+                       "(told the nominal)", "m", (0.0, 0.2, 0.4, 0.55), 10.0, task="swingup", changes_plant=True),
         SeverityFamily("taps", "pendulum tap of impulse J at t = 1 s, d = 0.3 m", "N·m·s",
                        (0.01, 0.02, 0.04, 0.08), 4.0, needs_option="disturbances"),
     )

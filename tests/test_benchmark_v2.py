@@ -81,7 +81,9 @@ def test_levels_increase_and_each_seed_keeps_its_direction() -> None:
         assert np.all(np.diff(d, axis=0) >= -1e-12)  # every factor moves away as the spread grows
         np.testing.assert_allclose(d[4], 2 * d[2], rtol=1e-9)  # linear in the spread
     speed = severity.FAMILIES["extension-speed"]
-    assert [speed.options(v, 0)["params"]["extension_speed_max"] for v in speed.levels] == list(speed.levels)
+    peak = [2 * math.pi * e["amplitude"] / e["period"] for e in (speed.options(v, 0)["extension"] for v in speed.levels)]
+    np.testing.assert_allclose(peak, speed.levels)  # the level is the sinusoid's peak speed [m/s]
+    assert all(speed.options(v, 0)["params"]["extension_speed_max"] >= v for v in speed.levels)
     grades = [severity.SENSOR_GRADES[int(g)] for g in severity.FAMILIES["sensors"].levels]
     assert all(a["counts"] > b["counts"] and a["current_noise_std"] < b["current_noise_std"]
                and a["delay_samples"] <= b["delay_samples"] for a, b in zip(grades, grades[1:]))
@@ -191,3 +193,20 @@ def test_compare_refuses_a_file_of_another_format(tmp_path: Path, capsys: pytest
     assert "expected format 'rip-env-benchmark-results' version 2, found format None version None" in err
     with pytest.raises(InvalidOptionError, match="expected a file, found nothing"):
         results_file.load(tmp_path / "missing.json")
+
+
+def test_an_agent_that_raises_fails_its_episode_with_the_reason(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    (tmp_path / "raising_agent.py").write_text(
+        "from benchmarks.reference import ReferenceLQR\n"
+        "class Boom(ReferenceLQR):\n"
+        "    def predict(self, obs, state=None, episode_start=None, deterministic=True):\n"
+        "        raise ValueError('estimate out of range')\n"
+        "def make(*, obs_mode, control_dt, params):\n"
+        "    return Boom(obs_mode=obs_mode, control_dt=control_dt, params=params)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    r = run_episode(EpisodeSpec(0, AgentSpec("raising_agent:make", "sensors", 1e-3), "nominal", 0, 0.05))
+    assert r.metrics["success"] == 0.0 and r.terminated and r.n_steps == 0
+    assert r.error == "agent raised ValueError: estimate out of range"
