@@ -9,7 +9,7 @@ scenarios  none                the eight of the  10     20 s        the v1 table
                                README                               scenarios)
 full       the five            the eight         30     as above    the complete grid
 tiny       the five, mildest   the eight         1      6 s; fam.   tests, smoke runs: every
-           and hardest level                            ≤ 3 s       scenario's first event
+           and hardest level                            ≤ 2 s       scenario's first event
                                                                     (≤ 5 s) happens
 =========  ==================  ================  =====  ==========  ==========================
 
@@ -89,9 +89,9 @@ PRESETS: dict[str, Preset] = {
     "full": Preset("full", AGENTS_COMPARED, README_SCENARIOS, tuple(range(30)), 20.0, families=ALL_FAMILIES),
     # 6 s: one second past the latest first event of the README scenarios (the steps at 5 s,
     # benchmarks.scenarios.first_event), so no tiny row is an episode where nothing happened;
-    # the families' first events are at ≤ 2 s.
+    # the families' first events are at ≤ 1 s.
     "tiny": Preset("tiny", AGENTS_COMPARED, README_SCENARIOS, (0,), 6.0, families=ALL_FAMILIES,
-                   family_ends_only=True, family_horizon=3.0),
+                   family_ends_only=True, family_horizon=2.0),
 }
 
 

@@ -58,7 +58,7 @@ def test_tiny_preset_reports_every_agent_and_scenario(tmp_path: Path, capsys: py
     }
     with (tmp_path / "episodes.csv").open() as f:
         episodes = list(csv.DictReader(f))
-    assert len(episodes) == len(agents) * len(preset.scenarios) * len(preset.seeds)
+    assert len([e for e in episodes if not e["family"]]) == len(agents) * len(preset.scenarios) * len(preset.seeds)
     payload = json.loads((tmp_path / "results.json").read_text())
     assert payload["preset"]["duration"] == preset.duration
     assert len(payload["summary"]) == len(summary)
