@@ -126,8 +126,9 @@ class EpisodeSpec:
     """The env's task (``"balance"`` or ``"swingup"``)."""
     family: str = ""
     """Severity family of the episode (``benchmarks.severity``), ``""`` for a scenario."""
-    level: float = math.nan
-    """Severity level within ``family``."""
+    level: float | None = None
+    """Severity level within ``family`` (``None`` for a scenario: a NaN would make two equal
+    specs compare unequal)."""
     tell_truth: bool = False
     """Build ``TRUTH_AGENTS`` from the episode's true parameters (a family that changes the plant)."""
 

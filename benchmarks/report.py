@@ -9,7 +9,10 @@ Aggregates over the seeds of one (agent, scenario) cell:
 - ``t_converge``: mean over the episodes whose σ̂ converged, with their number in
   ``converged``;
 - ``predict_median_us``, ``predict_p99_us``: quantiles of every predict call of the cell
-  (pooled latency histograms, ``benchmarks.metrics``).
+  (pooled latency histograms, ``benchmarks.metrics``);
+- ``success_lo``, ``success_hi``: the Wilson 95 % interval of the success rate
+  (``benchmarks.stats.wilson``); ``ise_theta2_lo``, ``ise_theta2_hi``: the bootstrap 95 %
+  interval of the mean ISE (``benchmarks.stats.bootstrap_mean``).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks import metrics
+from benchmarks import metrics, stats
 from benchmarks.episode import METRIC_NAMES, EpisodeResult
 
 SUMMARY_FIELDS: tuple[str, ...] = (
@@ -32,8 +35,12 @@ SUMMARY_FIELDS: tuple[str, ...] = (
     "scenario",
     "episodes",
     "success_rate",
+    "success_lo",
+    "success_hi",
     "time_upright",
     "ise_theta2",
+    "ise_theta2_lo",
+    "ise_theta2_hi",
     "rms_theta1",
     "rms_current",
     "peak_current",
@@ -61,14 +68,21 @@ def summarize(results: Sequence[EpisodeResult]) -> list[dict[str, Any]]:
         latency = np.sum([r.latency for r in rs], axis=0)
         t_conv = [v for v in col["t_converge"] if math.isfinite(v)]
         has_estimate = any(math.isfinite(v) for v in col["sigma_error"])
+        wins = sum(1 for v in col["success"] if v == 1.0)
+        s_lo, s_hi = stats.wilson(wins, len(rs))
+        _, i_lo, i_hi = stats.bootstrap_mean(col["ise_theta2"])
         rows.append(
             {
                 "agent": agent,
                 "scenario": scenario,
                 "episodes": len(rs),
                 "success_rate": metrics.nanmean(col["success"]),
+                "success_lo": s_lo,
+                "success_hi": s_hi,
                 "time_upright": metrics.nanmean(col["time_upright"]),
                 "ise_theta2": metrics.nanmean(col["ise_theta2"]),
+                "ise_theta2_lo": i_lo,
+                "ise_theta2_hi": i_hi,
                 "rms_theta1": metrics.nanmean(col["rms_theta1"]),
                 "rms_current": metrics.nanmean(col["rms_current"]),
                 "peak_current": max(col["peak_current"], default=math.nan),
@@ -111,7 +125,7 @@ def overview_table(rows: Sequence[dict[str, Any]], bounds: frozenset[str] = froz
             if r is None:
                 cells.append("–")
                 continue
-            rate = f"{100 * r['success_rate']:.0f} %"
+            rate = f"{100 * r['success_rate']:.0f} % [{_fmt(100 * r.get('success_lo', math.nan), 0)}–{_fmt(100 * r.get('success_hi', math.nan), 0)}]"
             if r["success_rate"] < 1.0:
                 rate += f" ({r['time_upright']:.1f} s)"
             cells.append(rate)
@@ -135,11 +149,12 @@ _DETAIL_COLUMNS: tuple[tuple[str, str, int], ...] = (
 
 def _detail_cell(r: dict[str, Any], key: str, digits: int) -> str:
     if digits == -1:
-        return f"{100 * r[key]:.0f} %"
+        return f"{100 * r[key]:.0f} % [{_fmt(100 * r.get('success_lo', math.nan), 0)}–{_fmt(100 * r.get('success_hi', math.nan), 0)}]"
     if digits == -2:
         return _fmt(100 * r[key], 1)
     if digits == -4:
-        return _fmt(1e3 * r[key], 2)
+        lo, hi = r.get(f"{key}_lo", math.nan), r.get(f"{key}_hi", math.nan)
+        return f"{_fmt(1e3 * r[key], 2)} [{_fmt(1e3 * lo, 2)}–{_fmt(1e3 * hi, 2)}]"
     if digits == -3:
         return f"{_fmt(r['predict_median_us'], 1)} / {_fmt(r['predict_p99_us'], 1)}"
     if key == "t_converge" and math.isfinite(r["converged"]) and r["converged"] < r["episodes"]:
@@ -176,11 +191,12 @@ def markdown_report(
         parts.append(header)
     for n in notes:
         parts.append(f"> {n}")
-    parts.append("### Success rate (mean time upright when not 100 %)\n\n" + overview_table(rows, bounds))
+    parts.append("### Success rate [Wilson 95 %] (mean time upright when not 100 %)\n\n" + overview_table(rows, bounds))
     for s in dict.fromkeys(r["scenario"] for r in rows):
         parts.append(f"### {s}: {descriptions.get(s, '')}\n\n" + scenario_table(rows, s, bounds))
     footer = [
-        "Means over seeds; ISE and RMS over the time each episode stayed up; peak i is the "
+        "Means over seeds (ISE with its bootstrap 95 % interval); success rates with their Wilson "
+        "95 % interval; ISE and RMS over the time each episode stayed up; peak i is the "
         "largest over seeds; σ̂ err is max(|σ̂2−σ2|/σ2, |σ̂3−σ3|/σ3) at the episode end; "
         "t conv is the time from the end of the last extension move until that error stays "
         "below 5 % (converged episodes only); redesigns counts gain changes per episode; "

@@ -209,7 +209,7 @@ def _cpu_seconds() -> float:
 
 
 def _outcomes(results: Sequence[EpisodeResult]) -> list[robustness.Outcome]:
-    return [robustness.Outcome(r.spec.agent.name, r.spec.family, r.spec.level, r.spec.seed,
+    return [robustness.Outcome(r.spec.agent.name, r.spec.family, float(r.spec.level or 0.0), r.spec.seed,
                                bool(r.metrics["success"] == 1.0), dict(r.metrics))
             for r in results if r.spec.family]
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats as st
 
 # benchmarks/ is a folder of scripts in the checkout, not an installed package.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -153,6 +154,9 @@ def test_summary_aggregates_seeds_as_documented() -> None:
     (row,) = summarize(rs)
     assert row["episodes"] == 2
     assert row["success_rate"] == 0.5
+    ci = st.binomtest(1, 2).proportion_ci(confidence_level=0.95, method="wilson")
+    assert (row["success_lo"], row["success_hi"]) == pytest.approx((ci.low, ci.high))
+    assert row["ise_theta2_lo"] >= 0.1 and row["ise_theta2_hi"] <= 0.3  # bootstrap of {0.1, 0.3}
     assert row["time_upright"] == 12.5
     assert row["peak_current"] == 10.0  # the largest over seeds, not the mean
     assert row["ise_theta2"] == pytest.approx(0.2)
