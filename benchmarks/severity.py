@@ -167,7 +167,7 @@ FAMILIES: dict[str, SeverityFamily] = {
     f.name: f
     for f in (
         SeverityFamily("mismatch", "plant spread s × issue 11's ranges (told the nominal); d = 0.5 m",
-                       "s", (0.5, 1.0, 1.5, 2.0), 6.0, changes_plant=True),
+                       "spread", (0.5, 1.0, 1.5, 2.0), 6.0, changes_plant=True),
         SeverityFamily("extension-speed", "peak speed of a sinusoidal extension d = 0.3 ± 0.3 m", "m/s",
                        (1.0, 2.0, 4.0, 8.0), 5.0),
         SeverityFamily("sensors", "sensor grade (encoders 1024 → 128 counts, noise 0.1 → 0.8 A, delay 0 → 1); "
