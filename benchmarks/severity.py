@@ -24,7 +24,7 @@ sensors            degradation grade: encoders, current noise   1, 2, 3, 4 (tabl
 swingup            extension d held during a swing-up from      d = 0, 0.2, 0.4, 0.55 m      swing
                    hanging (``task="swingup"``) on a plant of
                    the ``mismatch`` family at s = 1
-taps               impulse J [N·m·s] on the pendulum joint at   0.01, 0.02, 0.04, 0.08       bal.
+taps               impulse J [N·m·s] on the pendulum joint at   0.02, 0.05, 0.1, 0.2         bal.
                    t = 1 s, d = 0.3 m (the env's
                    ``disturbances`` option)
 =================  ==========================================  ===========================  =====
@@ -175,7 +175,7 @@ FAMILIES: dict[str, SeverityFamily] = {
         SeverityFamily("swingup", "swing-up from hanging with the extension held at d, plant of spread 1 "
                        "(told the nominal)", "m", (0.0, 0.2, 0.4, 0.55), 10.0, task="swingup", changes_plant=True),
         SeverityFamily("taps", "pendulum tap of impulse J at t = 1 s, d = 0.3 m", "N·m·s",
-                       (0.01, 0.02, 0.04, 0.08), 4.0, needs_option="disturbances"),
+                       (0.02, 0.05, 0.1, 0.2), 4.0, needs_option="disturbances"),
     )
 }
 """Every family by name, in table order."""
