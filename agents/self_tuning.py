@@ -2,7 +2,13 @@
 
 Per sample (one compiled kernel, ``st_step``):
 
-1. state estimate x̂ = [θ1, θ̇1, θ2, θ̇2] from the measured angles (``agents.state_estimator``);
+1. state estimate x̂ = [θ1, θ̇1, θ2, θ̇2] from the measured angles and the applied command:
+   with ``estimator="kalman"`` (default) the steady-state Kalman observer of ``agents.observer``
+   on the model behind the gain in use, near upright; the G1 velocity filters of
+   ``agents.state_estimator`` elsewhere (module docstring of ``agents.observer``: "Large
+   angles"), in the hanging phases and during estimation windows (there the model is in
+   question, and the excited signals are large against the quantization); with
+   ``estimator="filter"`` the G1 filters alone. The regressor below keeps its own filters;
 2. command u = sat(−F x̂ + u_e) with u_e the supervised excitation (20) during estimation
    windows (``agents.excitation``); in the hanging identification an arm PD replaces −F x̂;
 3. regressor signals through the filters (12)-(13) with one τf for all (``agents.filters``):
@@ -91,6 +97,7 @@ from agents import credibility as _credibility
 from agents import excitation as _excitation
 from agents import filters as _filters
 from agents import gate as _gate
+from agents import observer as _observer
 from agents import rls as _rls
 from agents import state_estimator as _state_estimator
 from agents import validate
@@ -101,6 +108,7 @@ from agents.filters import df2t_step, df2t_steady, packed_bank
 from agents.fixed_lqr import Q_PAPER, R_PAPER, design_gain
 from agents.gate import EigenvalueGate, gate_update
 from agents.lqr import _lqr_kernel
+from agents.observer import N_OD, N_OX, OX_ACTIVE, _kalman_kernel, design_observer, observer_predict, switched_step
 from agents.rls import RLS, rls_update
 from agents.self_tuning_config import SelfTuningConfig
 from agents.state_estimator import E_DEV2, E_INIT, StateEstimator, estimator_step, wrap
@@ -204,16 +212,19 @@ def _entry_points(stamp: str) -> Any:
         work: NDArray[np.float64], err: NDArray[np.float64],
         gbuf: NDArray[np.float64], gst: NDArray[np.float64], gnow: NDArray[np.float64],
         dline: NDArray[np.float64], stats: NDArray[np.float64], th1: float, th2: float,
+        od: NDArray[np.float64], ox: NDArray[np.float64], switch: float,
     ) -> float:
         """One control sample of the self-tuning agent (module docstring); returns u [A].
 
         ``io`` (2, N_CH): filter inputs and outputs; ``dline`` (D + 1, 9): delay line of the
-        linear channels and θ2 for the "products" regressor. Arrays are those of ``SelfTuningLQR``.
+        linear channels and θ2 for the "products" regressor; ``od``, ``ox``, ``switch`` [rad]:
+        the observer's design and state and its band (``agents.observer.switched_step``;
+        ``switch`` = 0: the G1 filters). Arrays are those of ``SelfTuningLQR``.
         """
         stamp  # part of numba's cache key: see rip_env.jitcache
         dt = sc[S_DT]
         hanging = sc[S_HANGING] > 0.0
-        estimator_step(efb, es, eio, th1, th2, sc[S_REF2], xhat)
+        switched_step(efb, es, eio, od, ox, th1, th2, sc[S_REF2], sc[S_HOLD] > 0.0, switch, xhat)
         dev2 = es[2]  # unwrapped deviation of θ2 from its reference
         # sign of θ̇1 from the backward difference, last non-zero value held
         if sc[S_INIT] == 0.0:
@@ -253,6 +264,7 @@ def _entry_points(stamp: str) -> Any:
         sc[S_EXC] = exc
         i_max = sc[S_IMAX]
         u = min(max(ufb + exc, -i_max), i_max)
+        observer_predict(od, ox, xhat, u)
         # regressor filters
         x = io[0]
         yf = io[1]
@@ -334,7 +346,7 @@ def _entry_points(stamp: str) -> Any:
     return st_step
 
 
-st_step = _entry_points(source_stamp(_credibility, _excitation, _filters, _gate, _rls, _state_estimator))
+st_step = _entry_points(source_stamp(_credibility, _excitation, _filters, _gate, _observer, _rls, _state_estimator))
 
 class SelfTuningLQR(PerEnvAgent):
     """Self-tuning LQR with RLS identification and an eigenvalue gate (module docstring).
@@ -412,6 +424,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._f = np.zeros((1, 4))
         self._x = np.zeros((4, 4))
         self._poles = np.zeros(4, dtype=np.complex128)
+        self._init_observer()
         self._peers = []
         self._reset_one()
 
@@ -468,6 +481,9 @@ class SelfTuningLQR(PerEnvAgent):
         self._seg_index = 0
         self.gain[:] = self.nominal_gain
         self.sigma_design = self.sigma_nominal.copy()
+        self.od[:] = self.nominal_od
+        self.ox[:] = 0.0
+        self._observer_on = self._kalman
         self._k = 0
         self._phase = "identify" if self._hanging else "balance"
         self._t_phase = 0.0
@@ -558,6 +574,7 @@ class SelfTuningLQR(PerEnvAgent):
             sc, self.fb, self.io, self.estimator.fb, self.estimator.es, self.estimator.io,
             self.estimator.xhat, self.gain, r.theta, r.p, r.free, self.phi, self.yv, r.scal,
             r.work, r.err, g.buf, g.st, g.now, self.dline, self.stats, th1, th2,
+            self.od, self.ox, self._observer_band(),
         )
         self._k += 1
         if self._k % 10 == 0:
@@ -577,6 +594,7 @@ class SelfTuningLQR(PerEnvAgent):
         th1, th2, d, _ = self._measure(np.asarray(observation, dtype=np.float64).reshape(-1))
         est = self.estimator
         estimator_step(est.fb, est.es, est.io, th1, th2, self.sc[S_REF2], est.xhat)
+        self.ox[OX_ACTIVE] = 0.0  # it missed the other controller's commands: restart it in band
         if not math.isfinite(self._d_ref):
             self._d_ref, self._t_ref = d, self.time
         return est.xhat.copy()
@@ -640,6 +658,8 @@ class SelfTuningLQR(PerEnvAgent):
         self.gate.reset()
         self.gain[:] = f
         self.sigma_design = model.copy()
+        self.ox[:] = 0.0  # the observer starts from the filters' estimate in band
+        self._set_observer(model)
         self._d_design = d
         self._t_last_design = self.time
         self._pending_start = False
@@ -886,6 +906,7 @@ class SelfTuningLQR(PerEnvAgent):
     def _install(self, f: NDArray[np.float64], s: NDArray[np.float64]) -> None:
         self.gain[:] = f
         self.sigma_design = s.copy()
+        self._set_observer(s)
         self.n_redesigns += 1
 
     def _redesign_from_window(self, emergency: bool) -> tuple[bool, str]:
@@ -915,6 +936,54 @@ class SelfTuningLQR(PerEnvAgent):
         self._install(f, s)
         return True, verdict.reason
 
+    # ------------------------------------------------------------------ observer (feedback estimate)
+    def _init_observer(self) -> None:
+        """The observer's arrays, and its design on ``sigma0`` (the nominal gain's model).
+
+        ``od``/``ox``: design and state arrays (``agents.observer``); ``nominal_od`` the design
+        every episode starts with. With ``estimator="filter"`` they stay unused.
+        """
+        cfg = self.config
+        self._kalman = cfg.estimator == "kalman"
+        self._switch = float(cfg.observer.switch_angle)
+        self._variances = cfg.observer.measurement_variances()
+        self.nominal_od = (
+            design_observer(self.sigma_nominal, self.l1, self.g, self.control_dt, cfg.observer).od
+            if self._kalman else np.zeros(N_OD)
+        )
+        self.od = self.nominal_od.copy()
+        self.ox = np.zeros(N_OX)
+        self._od_new = np.zeros(N_OD)
+        self._op = np.zeros((4, 4))
+        self._opoles = np.zeros(4, dtype=np.complex128)
+        self._observer_on = self._kalman
+
+    def _observer_band(self) -> float:
+        """The kernel's ``switch`` [rad]: the observer's band, 0 (the G1 filters) in a window,
+        with ``estimator="filter"`` or after a failed observer design."""
+        return self._switch if self._observer_on and self.sc[S_ESTIMATE] == 0.0 else 0.0
+
+    def _set_observer(self, s: NDArray[np.float64]) -> None:
+        """Redesign the observer on σ ``s`` (6,) (frictions clipped at 0, as the gain's design):
+        called with every gain that goes into use. Should the design fail (it needs (Ad, C)
+        detectable, true of every plausible σ), the G1 filters estimate until the next gain, and
+        ``events`` says so; the gain is not refused for it."""
+        if not self._kalman:
+            return
+        m = np.asarray(s, dtype=np.float64).copy()
+        m[3:] = np.maximum(m[3:], 0.0)
+        a, b = linear_matrices(m, self.l1, self.g)
+        cfg = self.config.observer
+        status, _ = _kalman_kernel(a, b, self.control_dt, cfg.input_noise, cfg.accel_noise,
+                                   self._variances[0], self._variances[1], self._od_new, self._op, self._opoles)
+        if status == 0:
+            self.od[:] = self._od_new
+            self._observer_on = True
+            return
+        self._observer_on = False
+        self.ox[OX_ACTIVE] = 0.0
+        self.events.append({"t": self.time, "event": "observer off",
+                            "reason": f"observer design failed (kernel status {status}: agents.observer); G1 filters"})
 
     # ------------------------------------------------------------------ history
     def _record(self, u: float, d: float) -> None:

@@ -8,7 +8,7 @@ keyword constructor builds one from its keyword arguments (``SelfTuningLQR(tau_f
 (``nominal_extension`` against the stroke) are checked by the agent against its ``params``.
 
 Nested configurations: ``excitation`` and ``hanging_excitation`` (``agents.excitation``),
-``credibility`` (``agents.credibility``).
+``credibility`` (``agents.credibility``), ``observer`` (``agents.observer``).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from typing import Any
 from agents import validate as v
 from agents.credibility import CredibilityConfig
 from agents.excitation import ExcitationConfig
+from agents.observer import ESTIMATORS, ObserverConfig
 from rip_env.errors import InvalidOptionError
 
 TASKS = ("balance", "hanging")
@@ -52,7 +53,16 @@ class SelfTuningConfig:
     tau_f: float = 0.03
     """Regressor filter time constant τf [s] (Table 3: 0.01-0.03)."""
     tau_v: float = 3e-3
-    """Velocity filter time constant of the feedback state [s]."""
+    """Velocity filter time constant of the feedback state [s] (the G1 filters of
+    ``agents.state_estimator``: the estimator with ``estimator="filter"``, and away from upright
+    and during estimation windows with ``estimator="kalman"``)."""
+    estimator: str = "kalman"
+    """Feedback state estimate: ``"kalman"`` (the steady-state Kalman observer of
+    ``agents.observer`` on the model behind the gain in use, redesigned with every gain) or
+    ``"filter"`` (the G1 velocity filters alone, the estimator before the observer). The
+    regressor keeps its own filters either way."""
+    observer: ObserverConfig = field(default_factory=ObserverConfig)
+    """Noise model and switching angle of the observer (``estimator="kalman"``)."""
     regressor: str = "products"
     """``"products"`` or ``"paper"`` (``agents.self_tuning.build_regressor``)."""
     tau_s: float = 1e-3
@@ -131,6 +141,7 @@ class SelfTuningConfig:
         v.choice("regressor", self.regressor, REGRESSORS)
         v.choice("design", self.design, DESIGNS)
         v.choice("nan_policy", self.nan_policy, NAN_POLICIES)
+        v.choice("estimator", self.estimator, ESTIMATORS)
         try:
             fixed = tuple(self.fixed)
         except TypeError:
@@ -178,6 +189,7 @@ class SelfTuningConfig:
         v.instance("excitation", self.excitation, ExcitationConfig)
         v.instance("hanging_excitation", self.hanging_excitation, ExcitationConfig)
         v.instance("credibility", self.credibility, CredibilityConfig)
+        v.instance("observer", self.observer, ObserverConfig)
 
     @classmethod
     def from_kwargs(cls, base: SelfTuningConfig | None = None, **kwargs: Any) -> SelfTuningConfig:
@@ -194,7 +206,7 @@ class SelfTuningConfig:
             raise InvalidOptionError(
                 f"SelfTuningLQR: unknown option(s) {unknown}; expected some of {sorted(known | cred_known)}"
             )
-        for name in ("excitation", "hanging_excitation", "credibility"):
+        for name in ("excitation", "hanging_excitation", "credibility", "observer"):
             if name in kwargs and kwargs[name] is None:
                 del kwargs[name]
         cfg = base if base is not None else cls()

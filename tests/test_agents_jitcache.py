@@ -20,13 +20,16 @@ def _closure(kernel: object) -> list[object]:
 
 
 def test_entry_points_carry_the_stamp_of_every_module_they_compile_in() -> None:
-    from agents import credibility, excitation, filters, fixed_lqr, gate, rls, self_tuning, state_estimator
+    from agents import (
+        balance_stage, credibility, excitation, filters, fixed_lqr, gate, observer, rls, self_tuning, state_estimator,
+    )
 
     assert _closure(state_estimator.estimator_step) == [source_stamp(filters)]
     assert _closure(fixed_lqr.feedback_step) == [source_stamp(filters, state_estimator)]
     assert _closure(self_tuning.st_step) == [
-        source_stamp(credibility, excitation, filters, gate, rls, state_estimator)
+        source_stamp(credibility, excitation, filters, gate, observer, rls, state_estimator)
     ]
+    assert _closure(balance_stage.kalman_balance_step) == [source_stamp(observer, state_estimator, filters)]
 
 
 def test_stamp_follows_an_edit_of_a_compiled_in_module(tmp_path: Path) -> None:
