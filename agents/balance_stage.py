@@ -5,7 +5,13 @@ Per sample, in one compiled call: the estimator update (``agents.state_estimator
 reference, the same arrays the swing-up stage updates, so a switch restarts no filter), the
 command u = sat(−F x̂) [A] at ±i_max, and the miss test |θ2| > ``miss_theta2`` (x̂'s θ2,
 wrapped to [-π, π)), which raises ``EV_MISSED``. The stage never switches: the supervisor
-(``agents.swingup_agent``) does. The entry point is source-stamped (``rip_env.jitcache``).
+(``agents.swingup_agent``) does. The entry points are source-stamped (``rip_env.jitcache``).
+
+With an observer (``BalanceStage(..., observer=design)``, the default of ``swingup-fixed-lqr``)
+x̂ near upright is the Kalman observer's (``agents.observer.switched_step``: the G1 filters
+run every sample regardless, so the swing-up's estimate stays valid; the observer takes over
+bumplessly inside its band and starts again from the filters at every entry into the stage,
+``restart_observer``), and its time update follows the saturated command (``kalman_balance_step``).
 """
 
 from __future__ import annotations
@@ -18,7 +24,8 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents import filters, state_estimator
+from agents import filters, observer, state_estimator
+from agents.observer import N_OX, OX_ACTIVE, ObserverDesign, observer_predict, switched_step
 from agents.state_estimator import StateEstimator, estimator_step
 from agents.swingup import EV_MISSED, EV_NONE, checked_real
 from rip_env.errors import InvalidOptionError
@@ -61,6 +68,31 @@ def _entry_points(stamp: str) -> Any:
 balance_step = _entry_points(source_stamp(filters, state_estimator))
 
 
+def _observer_entry_points(stamp: str) -> Any:
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def kalman_balance_step(
+        cfg: NDArray[np.float64], st: NDArray[np.float64], fb: NDArray[np.float64],
+        es: NDArray[np.float64], io: NDArray[np.float64], xhat: NDArray[np.float64],
+        od: NDArray[np.float64], ox: NDArray[np.float64], th1: float, th2: float, held: bool,
+        switch: float,
+    ) -> float:
+        """``balance_step`` with the observer (design ``od``, state ``ox``, band ``switch`` [rad];
+        ``held``: the angles are the last finite ones, no correction)."""
+        stamp  # noqa: B018  (part of numba's cache key)
+        switched_step(fb, es, io, od, ox, th1, th2, 0.0, held, switch, xhat)
+        u = -(cfg[0] * xhat[0] + cfg[1] * xhat[1] + cfg[2] * xhat[2] + cfg[3] * xhat[3])
+        st[0] = EV_MISSED if abs(xhat[2]) > cfg[B_MISS] else EV_NONE
+        i_max = cfg[B_IMAX]
+        u = min(max(u, -i_max), i_max)
+        observer_predict(od, ox, xhat, u)
+        return u
+
+    return kalman_balance_step
+
+
+kalman_balance_step = _observer_entry_points(source_stamp(observer, state_estimator, filters))
+
+
 class BalanceStage:
     """Fixed-gain balance with a miss event (module docstring).
 
@@ -72,12 +104,20 @@ class BalanceStage:
         Current limit [A].
     config
         ``BalanceConfig``.
+    observer
+        An ``agents.observer.ObserverDesign`` (on the model behind ``gain``, at the control
+        period), or None: the G1 filters alone.
+    switch_angle
+        The observer's band |θ2| < switch_angle [rad] (``ObserverConfig.switch_angle``).
     """
 
     events = (EV_MISSED,)
     """The events this stage can raise."""
 
-    def __init__(self, gain: ArrayLike, i_max: float, config: BalanceConfig | None = None) -> None:
+    def __init__(
+        self, gain: ArrayLike, i_max: float, config: BalanceConfig | None = None,
+        observer: ObserverDesign | None = None, switch_angle: float = 0.3,
+    ) -> None:
         f = np.asarray(gain, dtype=np.float64).reshape(-1)
         if f.shape != (4,) or not np.all(np.isfinite(f)):
             raise InvalidOptionError(f"gain: expected 4 finite numbers, found {gain!r}")
@@ -91,6 +131,12 @@ class BalanceStage:
         self.cfg[B_IMAX] = checked_real("i_max", i_max, low=0.0, low_open=True)
         self.cfg[B_MISS] = config.miss_theta2
         self.st = np.zeros(1)
+        if observer is not None and not isinstance(observer, ObserverDesign):
+            raise InvalidOptionError(f"observer: expected an ObserverDesign or None, found {observer!r}")
+        self.observer = observer
+        self.od = observer.od.copy() if observer is not None else np.zeros(0)
+        self.ox = np.zeros(N_OX)
+        self.switch = checked_real("switch_angle", switch_angle, low=0.0, low_open=True, high=math.pi)
 
     @property
     def gain(self) -> NDArray[np.float64]:
@@ -99,9 +145,19 @@ class BalanceStage:
 
     def reset(self) -> None:
         self.st[:] = 0.0
+        self.restart_observer()
 
-    def step(self, est: StateEstimator, th1: float, th2: float) -> float:
-        """One sample: the command [A]; ``event`` is then ``EV_MISSED`` or ``EV_NONE``."""
+    def restart_observer(self) -> None:
+        """The observer starts from the filters' estimate at its next sample in band (on every
+        entry into the stage: it has not seen the other stage's commands)."""
+        self.ox[OX_ACTIVE] = 0.0
+
+    def step(self, est: StateEstimator, th1: float, th2: float, held: bool = False) -> float:
+        """One sample: the command [A]; ``event`` is then ``EV_MISSED`` or ``EV_NONE``.
+        ``held``: θ1, θ2 [rad] are the last finite angles (the observer skips its correction)."""
+        if self.observer is not None:
+            return kalman_balance_step(self.cfg, self.st, est.fb, est.es, est.io, est.xhat, self.od, self.ox,
+                                       th1, th2, held, self.switch)
         return balance_step(self.cfg, self.st, est.fb, est.es, est.io, est.xhat, th1, th2)
 
     @property

@@ -8,7 +8,9 @@ restarts no filter):
   ``in_catch_region`` when x̂ is inside the catch region;
 - ``balance``: ``agents.balance_stage.BalanceStage`` (u = −F x̂, F the LQR of Table 2's
   weights on the nominal σ at ``design_extension``: ``agents.fixed_lqr.design_gain``); raises
-  ``missed`` when |θ2| > miss_theta2.
+  ``missed`` when |θ2| > miss_theta2. Near upright x̂ is the Kalman observer's
+  (``agents.observer``, on the same σ; ``estimator="kalman"``, default) or the G1 filters'
+  (``estimator="filter"``).
 
 The phase graph is data (``TRANSITIONS``), checked when the agent is built, and this class
 alone decides the phase. Hysteresis: the catch window (|θ2| ≤ catch_theta2, default 0.25 rad)
@@ -31,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from agents.balance_stage import BalanceConfig, BalanceStage
 from agents.base import AngleReader, PerEnvAgent, check_obs_mode
 from agents.fixed_lqr import design_gain
+from agents.observer import ObserverConfig, check_estimator, design_observer
 from agents.state_estimator import StateEstimator
 from agents.supervisor import PhaseGraph
 from agents.swingup import EV_NONE, EVENT_NAMES, SwingUpConfig, SwingUpStage, model_coefficients
@@ -75,7 +78,14 @@ class SwingUpFixedLQR(AngleReader, PerEnvAgent):
     tau_v
         Velocity filter time constant [s] of the shared estimator.
     nan_policy
-        ``"raise"`` (default) or ``"hold"`` (reuse the last finite angles).
+        ``"raise"`` (default) or ``"hold"`` (reuse the last finite angles; the observer skips
+        its correction).
+    estimator
+        ``"kalman"`` (default): the balance stage's x̂ near upright from the Kalman observer
+        designed on ``sigma(params, design_extension)`` (also with a given ``gain``);
+        ``"filter"``: the G1 velocity filters only.
+    observer
+        ``ObserverConfig``; default ``ObserverConfig()``.
     task
         The env's task (``"swingup"``, ``"hanging"`` or ``"balance"``): accepted so that the
         pipeline agents and this baseline take the same arguments; it changes nothing (the
@@ -96,6 +106,8 @@ class SwingUpFixedLQR(AngleReader, PerEnvAgent):
         tau_v: float = 3e-3,
         nan_policy: str = "raise",
         task: str = "swingup",
+        estimator: str = "kalman",
+        observer: ObserverConfig | None = None,
     ) -> None:
         self.obs_dim = check_obs_mode(obs_mode)
         self.obs_mode = obs_mode
@@ -137,7 +149,16 @@ class SwingUpFixedLQR(AngleReader, PerEnvAgent):
             f = design_gain(sigma(self.params, design_extension), self.params.arm_length, self.params.gravity)
         else:
             f = np.asarray(gain, dtype=np.float64)
-        self.balance = BalanceStage(f, i_max, balance)
+        self.estimator_kind = check_estimator(estimator)
+        if observer is not None and not isinstance(observer, ObserverConfig):
+            raise InvalidOptionError(f"observer: expected an ObserverConfig, found {observer!r}")
+        self.observer_config = observer if observer is not None else ObserverConfig()
+        design = None
+        if self.estimator_kind == "kalman":
+            design = design_observer(sigma(self.params, design_extension), self.params.arm_length,
+                                     self.params.gravity, self.control_dt, self.observer_config)
+        self.balance = BalanceStage(f, i_max, balance, observer=design,
+                                    switch_angle=self.observer_config.switch_angle)
         self._stages: dict[str, Any] = {"swing_up": self.swing, "balance": self.balance}
         declared = {name: tuple(EVENT_NAMES[e] for e in st.events) for name, st in self._stages.items()}
         if declared != dict(GRAPH.events):
@@ -180,12 +201,14 @@ class SwingUpFixedLQR(AngleReader, PerEnvAgent):
             u = stage.step(est, th1, th2, d)
         else:
             stage = self.balance
-            u = stage.step(est, th1, th2)
+            u = stage.step(est, th1, th2, self._held)
         ev = int(stage.st[0])
         if ev != EV_NONE:
             nxt = self._next.get((self._phase, ev))
             if nxt is not None:
                 self._phase = nxt
+                if nxt == "balance":
+                    self.balance.restart_observer()
                 self.events.append((self.samples, EVENT_NAMES[ev], nxt))
         return u
 
