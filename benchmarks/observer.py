@@ -6,18 +6,25 @@
 Protocol (issue 17): the default plant balanced from near upright; the extension ramps
 0 → 0.55 m from t = 2 s over 11 s (0.05 m/s) and is then held (``ramp``), or stays at 0
 (``d=0``). Over the window 30-40 s (the length held, the gains settled) the script reports,
-for each agent (self-tuning, oracle-lqr, fixed-lqr), sensors (``realistic``: 4096-count
-encoders, 0.02 A current noise; ``ideal``: exact) and estimator (``filter``: G1 velocity
-filters, the estimator before the observer; ``kalman``: ``agents.observer``):
+for each agent (self-tuning, oracle-lqr, fixed-lqr, pipeline), sensors (``realistic``:
+4096-count encoders, 0.02 A current noise; ``ideal``: exact) and estimator (``filter``: G1
+velocity filters, the estimator before the observer; ``kalman``: ``agents.observer``):
 
 - RMS current: RMS of the agent's command [A];
 - RMS Δ: RMS of the command's change per 1 ms step [A];
 - peak: max |command| [A]; peak Δ: max |change per step| [A];
 - fell: episodes of the seeds that ended before the horizon (|θ2| > 0.5 rad or the arm limit).
 
-Figures are means over the seeds (episodes that fell are left out of the means). The last
-column, realistic / ideal, is the ratio of the RMS currents of the same agent and estimator;
-the issue's target is ≤ 1.5 for self-tuning and oracle-lqr with the observer.
+``pipeline`` is the commissioning pipeline (``make_agent("self-tuning", task="swingup")``):
+it starts hanging, identifies, swings up and catches, so its whole protocol (the extension
+profile and the window) is shifted by ``PIPELINE_DELAY`` = 20 s (the catch comes well before,
+``benchmarks/commissioning.py``); after the catch it is the self-tuning agent.
+
+Figures are means over the seeds (episodes that fell are left out of the means). Column
+realistic / ideal: the ratio of the RMS currents of the same agent and estimator with the two
+sensor sets (the issue's target: ≤ 1.5 for self-tuning and oracle-lqr with the observer);
+column kalman / filter: the ratio of the RMS currents of the observer and the filters with the
+same agent and sensors.
 """
 
 from __future__ import annotations
@@ -42,7 +49,9 @@ PROFILES: dict[str, dict[str, Any]] = {
     "ramp": {"profile": "ramp", "start": 0.0, "end": 0.55, "t0": 2.0, "duration": 11.0},
     "d=0": {"profile": "constant", "value": 0.0},
 }
-AGENTS = ("self-tuning", "oracle-lqr", "fixed-lqr")
+AGENTS = ("self-tuning", "oracle-lqr", "fixed-lqr", "pipeline")
+PIPELINE_DELAY = 20.0
+"""Shift [s] of the pipeline's protocol: its swing-up and catch come first (module docstring)."""
 SENSORS = ("realistic", "ideal")
 ESTIMATORS = ("filter", "kalman")
 
@@ -53,11 +62,20 @@ def episode(
 ) -> dict[str, float]:
     """One episode; the command statistics over ``window`` [s] (NaN if it fell before)."""
     dt = 1e-3
+    prof = dict(PROFILES[profile])
+    kw: dict[str, Any] = {}
+    name = agent_name
+    if agent_name == "pipeline":
+        name, kw = "self-tuning", {"task": "swingup"}
+        duration += PIPELINE_DELAY
+        window = (window[0] + PIPELINE_DELAY, window[1] + PIPELINE_DELAY)
+        if "t0" in prof:
+            prof["t0"] += PIPELINE_DELAY
     env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", sensors=sensors,
-                   max_episode_steps=int(round(duration / dt)) + 10)
-    agent = make_agent(agent_name, obs_mode="sensors", control_dt=dt, params=PlantParams(),
-                       estimator=estimator)
-    obs, _ = env.reset(seed=seed, options={"extension": dict(PROFILES[profile])})
+                   max_episode_steps=int(round(duration / dt)) + 10, **kw)
+    agent = make_agent(name, obs_mode="sensors", control_dt=dt, params=PlantParams(),
+                       estimator=estimator, **kw)
+    obs, _ = env.reset(seed=seed, options={"extension": prof})
     agent.reset()
     n = int(round(duration / dt))
     u = np.full(n, np.nan)
@@ -100,16 +118,24 @@ def run(seeds: tuple[int, ...], duration: float, window: tuple[float, float],
 def table(rows: list[dict[str, Any]]) -> str:
     """Markdown table of ``run``'s rows with the realistic / ideal ratio."""
     ideal = {(r["profile"], r["agent"], r["estimator"]): r["rms"] for r in rows if r["sensors"] == "ideal"}
+    filt = {(r["profile"], r["agent"], r["sensors"]): r["rms"] for r in rows if r["estimator"] == "filter"}
+
+    def ratio(num: float, den: float) -> str:
+        return f"{num / den:.2f}" if np.isfinite(num) and np.isfinite(den) and den > 0 else "n/a"
+
     out = ["| d | agent | estimator | sensors | RMS current [A] | RMS Δ per step [A] | peak [A] | "
-           "peak Δ [A] | fell | realistic / ideal |", "|---|---|---|---|---|---|---|---|---|---|"]
+           "peak Δ [A] | fell | realistic / ideal | kalman / filter |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        ratio = ""
+        vs_ideal = ""
         if r["sensors"] == "realistic":
-            ref = ideal.get((r["profile"], r["agent"], r["estimator"]), np.nan)
-            ratio = f"{r['rms'] / ref:.2f}" if np.isfinite(ref) and ref > 0 else "n/a"
+            vs_ideal = ratio(r["rms"], ideal.get((r["profile"], r["agent"], r["estimator"]), np.nan))
+        vs_filter = ""
+        if r["estimator"] == "kalman":
+            vs_filter = ratio(r["rms"], filt.get((r["profile"], r["agent"], r["sensors"]), np.nan))
         d = "0 → 0.55 m" if r["profile"] == "ramp" else "0"
         out.append(f"| {d} | {r['agent']} | {r['estimator']} | {r['sensors']} | {r['rms']:.3f} | "
-                   f"{r['rms_du']:.3f} | {r['peak']:.2f} | {r['peak_du']:.3f} | {r['fell']}/{r['n']} | {ratio} |")
+                   f"{r['rms_du']:.3f} | {r['peak']:.2f} | {r['peak_du']:.3f} | {r['fell']}/{r['n']} | "
+                   f"{vs_ideal} | {vs_filter} |")
     return "\n".join(out)
 
 

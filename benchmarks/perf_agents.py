@@ -9,7 +9,9 @@ included. The redesign is the compiled eigenvector-method LQR with its verificat
 
 ``run(repeats, quick)`` returns rows ``{"name", "value" (median µs), "unit", "median_us",
 "p99_us", "n", ...}`` (the redesign row also ``baseline``, ``baseline_value`` [µs] and
-``ratio`` = scipy / ours); ``benchmarks/perf.py`` imports it.
+``ratio`` = scipy / ours; the Kalman-observer rows of the agents also ``ratio_to_filter``, their
+median over that of the same agent with ``estimator="filter"``, timed in the same process);
+``benchmarks/perf.py`` imports it.
 """
 
 from __future__ import annotations
@@ -97,7 +99,11 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             lambda: SelfTuningLQR(obs_mode="sensors", start_estimation=True, auto_redesign=False), obs, repeats),
             target="median ≤ 10 µs, p99 ≤ 50 µs", note="filters + RLS + gate + feedback, estimation window open"),
         _row("SelfTuningLQR.predict (balance)", _time_predict(
-            lambda: SelfTuningLQR(obs_mode="sensors"), obs, repeats), note="no estimation window"),
+            lambda: SelfTuningLQR(obs_mode="sensors"), obs, repeats),
+            target="median ≤ 10 µs", note="no estimation window, Kalman observer (default)"),
+        _row("SelfTuningLQR.predict (balance, estimator='filter')", _time_predict(
+            lambda: SelfTuningLQR(obs_mode="sensors", estimator="filter"), obs, repeats),
+            note="G1 velocity filters: the estimator before the observer"),
         _row("FixedLQR.predict", _time_predict(lambda: FixedLQR(obs_mode="sensors"), obs, repeats),
              target="median ≤ 10 µs", note="Kalman observer (default)"),
         _row("FixedLQR.predict (estimator='filter')", _time_predict(
@@ -110,6 +116,10 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             lambda: SwingUpFixedLQR(obs_mode="sensors"), _record_swingup(min(n, 3000)), repeats),
             target="median ≤ 10 µs", note="energy pumping + catch test, from hanging"),
     ]
+    by_name = {r["name"]: r for r in rows}
+    for name in ("SelfTuningLQR.predict (balance)", "FixedLQR.predict", "OracleLQR.predict"):
+        base = name.replace(")", ", estimator='filter')") if name.endswith(")") else name + " (estimator='filter')"
+        by_name[name]["ratio_to_filter"] = by_name[name]["median_us"] / by_name[base]["median_us"]
     a, b = linear_matrices(TABLE1_SIGMA, 0.435, 9.81)
     f = np.zeros((1, 4))
     x = np.zeros((4, 4))
@@ -152,7 +162,7 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             t0 = clock()
             agent.try_redesign(sig)
             full.append(clock() - t0)
-    rows.append(_row("SelfTuningLQR.try_redesign (plausibility + A(σ̂) + LQR)", np.asarray(full) / 1e3,
+    rows.append(_row("SelfTuningLQR.try_redesign (plausibility + A(σ̂) + LQR + observer)", np.asarray(full) / 1e3,
                      unit="µs (median)", note="the extra cost of the one predict call that redesigns"))
     return rows
 
@@ -164,6 +174,8 @@ def main() -> None:
     args = ap.parse_args()
     for r in run(args.repeats, args.quick):
         extra = f"  (scipy {r['baseline_value']:.1f} µs, ×{r['ratio']:.1f} slower)" if "ratio" in r else ""
+        if "ratio_to_filter" in r:
+            extra += f"  (×{r['ratio_to_filter']:.2f} the estimator='filter' row, same process)"
         print(f"{r['name']:55s} median {r['median_us']:7.2f} µs  p99 {r['p99_us']:7.2f} µs  n={r['n']}{extra}")
 
 
