@@ -71,8 +71,9 @@ def episode(
         window = (window[0] + PIPELINE_DELAY, window[1] + PIPELINE_DELAY)
         if "t0" in prof:
             prof["t0"] += PIPELINE_DELAY
+    # the env's own horizon (``episode_seconds``, 20 s by default) would truncate the episode
     env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", sensors=sensors,
-                   max_episode_steps=int(round(duration / dt)) + 10, **kw)
+                   episode_seconds=duration + 1.0, **kw)
     agent = make_agent(name, obs_mode="sensors", control_dt=dt, params=PlantParams(),
                        estimator=estimator, **kw)
     obs, _ = env.reset(seed=seed, options={"extension": prof})
