@@ -79,7 +79,8 @@ is not physical, and the gain depends on them only weakly). Configuration: every
 field of ``agents.self_tuning_config.SelfTuningConfig``, checked when the agent is built.
 
 Non-finite observations: ``nan_policy="raise"`` (default) raises ``InvalidObservationError``;
-``"hold"`` reuses the last finite sample for the feedback and skips the RLS update for it.
+``"hold"`` reuses the last finite sample for the feedback and skips the RLS update for it
+(the observer, if in use, skips its correction: x̂ is its prediction for that sample).
 A batch of n observations gets n independent agents (``agents.base.PerEnvAgent``); ``phase``,
 ``sigma_hat`` and ``history`` describe env index 0.
 """
