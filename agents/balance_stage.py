@@ -24,7 +24,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents import filters, observer, state_estimator
+from agents import filters, observer, state_estimator, validate
 from agents.observer import N_OX, OX_ACTIVE, ObserverDesign, observer_predict, switched_step
 from agents.state_estimator import StateEstimator, estimator_step
 from agents.swingup import EV_MISSED, EV_NONE, checked_real
@@ -136,7 +136,8 @@ class BalanceStage:
         self.observer = observer
         self.od = observer.od.copy() if observer is not None else np.zeros(0)
         self.ox = np.zeros(N_OX)
-        self.switch = checked_real("switch_angle", switch_angle, low=0.0, low_open=True, high=math.pi)
+        validate.real("switch_angle", switch_angle, lo=0.0, lo_open=True, hi=math.pi, unit="rad")
+        self.switch = float(switch_angle)
 
     @property
     def gain(self) -> NDArray[np.float64]:
