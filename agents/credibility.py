@@ -124,6 +124,15 @@ def least_squares(total: NDArray[np.float64], sig: NDArray[np.float64], free: ND
     return out if np.all(np.isfinite(out)) else None
 
 
+def window_fit(stats: NDArray[np.float64], order: list[int], sig: NDArray[np.float64],
+               free: NDArray[np.int64]) -> NDArray[np.float64] | None:
+    """Least-squares σ over the rows ``order`` of ``stats`` (the free entries; the others at
+    ``sig``), or None with fewer than two segments or a singular fit."""
+    if len(order) < 2:
+        return None
+    return least_squares(stats[order].sum(axis=0), np.asarray(sig, dtype=np.float64), free)
+
+
 def closed_loop_margin(sig: NDArray[np.float64], gain: NDArray[np.float64], l1: float, g: float) -> float:
     """−max Re λ(A(σ) − B(σ)F) [1/s]: > 0 when u = −F x stabilizes the model σ."""
     s = np.asarray(sig, dtype=np.float64).copy()

@@ -95,7 +95,7 @@ from agents import rls as _rls
 from agents import state_estimator as _state_estimator
 from agents import validate
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
-from agents.credibility import N_STAT, Verdict, accumulate, assess, plausible
+from agents.credibility import N_STAT, Verdict, accumulate, assess, plausible, window_fit
 from agents.excitation import multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
 from agents.fixed_lqr import Q_PAPER, R_PAPER, design_gain
@@ -123,13 +123,36 @@ N_SC = 39
 
 # ---- channels of the regressor filter bank
 C_TH1, C_DTH1, C_DDTH1, C_TH2, C_DTH2, C_DDTH2, C_I, C_SGN = range(8)
+# the pendulum row's own filter (τp, ``pendulum_tau_f``, "products" regressor): G2θ1, G1θ2, G2θ2
+C_DDTH1P, C_DTH2P, C_DDTH2P = range(8, 11)
 # fast derivative estimates (τs) used inside the product terms ("products" regressor)
-C_F_DTH1, C_F_DDTH1, C_F_DTH2, C_F_DDTH2 = range(8, 12)
-# G0(τf)-filtered product terms: P12, P13, P22, P23, sin θ2
-C_P12, C_P13, C_P22, C_P23, C_PS, C_PSGN = range(12, 18)
-N_LINEAR = 12
-N_CH = 18
-REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0, 1, 2, 1, 2, 0, 0, 0, 0, 0, 0)
+C_F_DTH1, C_F_DDTH1, C_F_DTH2, C_F_DDTH2 = range(11, 15)
+# G0-filtered product terms: P12, P13 (τf, arm row), P22, P23, sin θ2 (τp, pendulum row), sgn θ̇1 (τf)
+C_P12, C_P13, C_P22, C_P23, C_PS, C_PSGN = range(15, 21)
+N_LINEAR = 15
+N_CH = 21
+REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0, 2, 1, 2, 1, 2, 1, 2, 0, 0, 0, 0, 0, 0)
+PENDULUM_ROW_CHANNELS = (C_DDTH1P, C_DTH2P, C_DDTH2P, C_P22, C_P23, C_PS)
+"""Channels filtered with the pendulum row's time constant τp instead of τf."""
+
+
+def regressor_taus(tau_f: float, tau_p: float, tau_s: float) -> tuple[float, ...]:
+    """Time constant [s] of every regressor channel (``C_*`` order): τs for the fast derivatives
+    inside the product terms, τp for the pendulum row (``PENDULUM_ROW_CHANNELS``), τf for the rest.
+
+    Why the pendulum row may have its own filter: its output is 0 (y = [i_a, 0]), so any
+    filter G applied to the pendulum's equation of motion gives an equally exact regression
+    row, whatever filter the arm's row uses; only the terms *within* a row must share a lag.
+    """
+    out = []
+    for k in range(N_CH):
+        if C_F_DTH1 <= k < N_LINEAR:
+            out.append(tau_s)
+        elif k in PENDULUM_ROW_CHANNELS:
+            out.append(tau_p)
+        else:
+            out.append(tau_f)
+    return tuple(out)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -143,15 +166,19 @@ def build_regressor(
     signals, e.g. cos(θ2_a)·θ̈1_a. ``products=True``: each entry is split into its linear part,
     filtered exactly (G2θ), and a small nonlinear remainder that is filtered *as a product*
     (G0[(1 − cos θ2)·θ̈1] with θ̈1 from the fast τs filter), so that G0 applied to the equation of
-    motion holds term by term; this removes most of the τf-dependent bias of Table 3.
+    motion holds term by term; this removes most of the τf-dependent bias of Table 3. The
+    pendulum row (second column of Φ) then reads the channels of its own filter τp
+    (``regressor_taus``): the arm row G0(τf) of the arm's equation, the pendulum row G0(τp)
+    of the pendulum's.
     """
     a1, a2 = y[C_DDTH1], y[C_DDTH2]
     sign = -1.0 if hanging else 1.0
     if products:
         phi[1, 0] = y[C_P12]
         phi[2, 0] = sign * l1 * (y[C_P13] - a2) / 2.0
-        phi[1, 1] = a2 - y[C_P22]
-        phi[2, 1] = sign * (-l1 * (a1 - y[C_P23]) / 2.0 - g * y[C_PS])
+        phi[1, 1] = y[C_DDTH2P] - y[C_P22]
+        phi[2, 1] = sign * (-l1 * (y[C_DDTH1P] - y[C_P23]) / 2.0 - g * y[C_PS])
+        phi[4, 1] = y[C_DTH2P]
     else:
         w1 = y[C_DTH1]
         th2, w2 = y[C_TH2], y[C_DTH2]
@@ -167,7 +194,8 @@ def build_regressor(
     phi[5, 0] = y[C_PSGN] if products else y[C_SGN]
     phi[0, 1] = 0.0
     phi[3, 1] = 0.0
-    phi[4, 1] = y[C_DTH2]
+    if not products:
+        phi[4, 1] = y[C_DTH2]
     phi[5, 1] = 0.0
 
 
@@ -262,6 +290,9 @@ def _entry_points(stamp: str) -> Any:
             for k in range(3):
                 x[k] = th1
                 x[3 + k] = dev2
+            x[C_DDTH1P] = th1
+            x[C_DTH2P] = dev2
+            x[C_DDTH2P] = dev2
             x[C_I] = u
             x[C_SGN] = 0.0
             x[C_F_DTH1] = th1
@@ -278,6 +309,9 @@ def _entry_points(stamp: str) -> Any:
         x[C_TH2] = dev2
         x[C_DTH2] = dev2
         x[C_DDTH2] = dev2
+        x[C_DDTH1P] = th1
+        x[C_DTH2P] = dev2
+        x[C_DDTH2P] = dev2
         x[C_I] = 0.5 * (sc[S_U_PREV] + u)
         x[C_SGN] = sc[S_SGN]
         sc[S_U_PREV] = u
@@ -398,7 +432,8 @@ class SelfTuningLQR(PerEnvAgent):
         self.rls = self._new_rls(self.prior, self._initial_free())
         self.gate = EigenvalueGate(self.l1, self.g, window=cfg.gate_window, every=cfg.gate_every, tol=cfg.gate_tol)
         self.estimator = StateEstimator(cfg.tau_v, self.control_dt, math.pi if cfg.task == "hanging" else 0.0)
-        taus = tuple(cfg.tau_s if C_F_DTH1 <= k < N_LINEAR else cfg.tau_f for k in range(N_CH))
+        tau_p = cfg.tau_f if cfg.pendulum_tau_f is None or cfg.regressor == "paper" else cfg.pendulum_tau_f
+        taus = regressor_taus(cfg.tau_f, tau_p, cfg.tau_s)
         self.fb = packed_bank(REG_KINDS, taus, self.control_dt)
         self.io = np.zeros((2, N_CH))
         self.delay = max(1, int(round(3.0 * cfg.tau_s / self.control_dt)))
@@ -895,16 +930,16 @@ class SelfTuningLQR(PerEnvAgent):
         goes on); any other refusal is final for the window. In an emergency the halves need
         not agree (the old gain is failing; the estimate only has to beat the model in use).
         """
-        s = self.rls.theta.copy()
+        cred = self.config.credibility
+        n_recent = int(math.ceil(cred.recent_time / cred.segment_time)) + 1
+        order = self._seg_order[-n_recent:]
+        s = self._candidate(order, emergency)
         ok, why = self.plausible(s)
         if not ok:
             return False, why
         f, why = self._design(s)
         if f is None:
             return False, why
-        cred = self.config.credibility
-        n_recent = int(math.ceil(cred.recent_time / cred.segment_time)) + 1
-        order = self._seg_order[-n_recent:]
         verdict = assess(cred, s, f, self.sigma_design, self.gain, self.stats, order,
                          self.rls.free, self.l1, self.g, halves=not emergency)
         self.last_verdict = verdict
@@ -913,7 +948,19 @@ class SelfTuningLQR(PerEnvAgent):
                 return False, _NOT_YET + verdict.reason
             return False, verdict.reason
         self._install(f, s)
+        self.rls.theta[:] = s
         return True, verdict.reason
+
+    def _candidate(self, order: list[int], emergency: bool) -> NDArray[np.float64]:
+        """The model a window proposes (6,): the RLS σ̂, or with ``candidate="window-ls"`` the
+        least-squares fit of the free entries on the window's recent samples (``order``, the
+        fixed entries at σ̂'s values), which weighs them all alike where the RLS's rising λ
+        leaves mostly the last second. An emergency keeps the RLS σ̂ (its window is short)."""
+        s = self.rls.theta.copy()
+        if self.config.candidate != "window-ls" or emergency:
+            return s
+        fit = window_fit(self.stats, order, s, self.rls.free)
+        return s if fit is None else fit
 
 
     # ------------------------------------------------------------------ history

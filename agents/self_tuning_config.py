@@ -26,6 +26,7 @@ TASKS = ("balance", "hanging")
 HOLDS = ("model", "first-window")
 REGRESSORS = ("paper", "products")
 DESIGNS = ("continuous", "sampled")
+CANDIDATES = ("rls", "window-ls")
 NAN_POLICIES = ("raise", "hold")
 
 
@@ -51,6 +52,12 @@ class SelfTuningConfig:
     plant that differs (issue 11)."""
     tau_f: float = 0.03
     """Regressor filter time constant τf [s] (Table 3: 0.01-0.03)."""
+    pendulum_tau_f: float | None = 0.06
+    """Filter time constant τp of the pendulum row of the "products" regressor [s]; None: τf.
+    That row's output is 0, so it may have a filter of its own (``agents.self_tuning.
+    regressor_taus``); a slower one takes the encoder-quantization noise out of its θ̈2 column,
+    which otherwise shrinks σ̂2, σ̂3 and σ̂5 together (docs/agents.md, issue 11). Not used by the
+    "paper" regressor, whose pendulum row is made of products of the τf-filtered signals."""
     tau_v: float = 3e-3
     """Velocity filter time constant of the feedback state [s]."""
     regressor: str = "products"
@@ -61,6 +68,10 @@ class SelfTuningConfig:
     """Excitation of the upright windows."""
     hanging_excitation: ExcitationConfig = field(default_factory=_hanging_excitation)
     """Excitation of the hanging identification (wider angle bounds)."""
+    candidate: str = "rls"
+    """The model a converged window proposes: ``"rls"`` (the RLS σ̂ (16)-(19)) or
+    ``"window-ls"`` (least squares on the window's recent samples, from the credibility
+    statistics; ``agents.self_tuning.SelfTuningLQR._candidate``)."""
     p0: float = 1e2
     """Initial RLS covariance p0·I at each window."""
     lambda0: float = 0.98
@@ -130,6 +141,7 @@ class SelfTuningConfig:
         v.choice("hold", self.hold, HOLDS)
         v.choice("regressor", self.regressor, REGRESSORS)
         v.choice("design", self.design, DESIGNS)
+        v.choice("candidate", self.candidate, CANDIDATES)
         v.choice("nan_policy", self.nan_policy, NAN_POLICIES)
         try:
             fixed = tuple(self.fixed)
@@ -153,6 +165,7 @@ class SelfTuningConfig:
         v.real("mu", self.mu, lo=0.0, hi=1.0, lo_open=True)
         v.real("gate_tol", self.gate_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
         v.optional_positive("trace_max", self.trace_max)
+        v.optional_positive("pendulum_tau_f", self.pendulum_tau_f, "s")
         v.optional_positive("error_threshold", self.error_threshold)
         v.optional_positive("retune_period", self.retune_period, "s")
         v.integer("gate_every", self.gate_every, lo=1)

@@ -11,7 +11,7 @@ from agents.base import InvalidObservationError
 from agents.excitation import ExcitationConfig, multisine, supervised_amplitude
 from agents.fixed_lqr import design_gain
 from agents.gate import EigenvalueGate, model_eigenvalues
-from agents.self_tuning import SelfTuningLQR, build_regressor
+from agents.self_tuning import C_PS, C_TH2, N_CH, SelfTuningLQR, build_regressor
 from rip_env.errors import InvalidOptionError
 from rip_env.linear import linear_matrices
 from rip_env.params import TABLE1_SIGMA, PlantParams, sigma
@@ -66,9 +66,9 @@ def test_gate_converges_on_constant_estimate_only() -> None:
 
 def test_regressor_satisfies_dynamics_at_rest_tilted() -> None:
     # static balance at θ2 with no motion: row 2 gives σ3·(−g sin θ2) = 0 only for θ2 = 0
-    y = np.zeros(18)
-    y[3] = 0.2
-    y[16] = np.sin(0.2)  # the G0-filtered sin θ2 of the "products" regressor, at rest
+    y = np.zeros(N_CH)
+    y[C_TH2] = 0.2
+    y[C_PS] = np.sin(0.2)  # the G0-filtered sin θ2 of the "products" regressor, at rest
     phi = np.zeros((6, 2))
     for products in (False, True):
         build_regressor(y, 0.435, 9.81, False, products, phi)
