@@ -124,8 +124,10 @@ def table2() -> dict[str, Any]:
 def table3(sensors: str, taus: tuple[float, ...], steps: int, fixed: tuple[int, ...] = ()) -> dict[float, Any]:
     out = {}
     for tau in taus:
-        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, fixed=fixed, hold="model", prior=0.5 * T1,
-                              start_estimation=True, auto_redesign=False, excitation=FULL_EXCITATION)
+        # the paper's filters: one τf for both rows of Φ (not the agent's slower pendulum row)
+        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, pendulum_tau_f=None, fixed=fixed, hold="model",
+                              prior=0.5 * T1, start_estimation=True, auto_redesign=False,
+                              excitation=FULL_EXCITATION)
         rec = rollout(_env(sensors), agent, steps, options={"state": [0.0, 0.0, 0.0, 0.0]})
         true = rec["info"]["sigma"]
         out[tau] = {"err_pct": 100 * (agent.sigma_hat - true) / true, "up": rec["up"],
@@ -136,8 +138,8 @@ def table3(sensors: str, taus: tuple[float, ...], steps: int, fixed: tuple[int, 
 def eigen_runs(steps: int, tau: float) -> dict[str, Any]:
     out = {}
     for label, fixed in (("all parameters", ()), ("σ1, σ6 fixed", (0, 5))):
-        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, fixed=fixed, hold="model", prior=0.5 * T1,
-                              start_estimation=True, auto_redesign=False)
+        agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, pendulum_tau_f=None, fixed=fixed, hold="model",
+                              prior=0.5 * T1, start_estimation=True, auto_redesign=False)
         rec = rollout(_env("realistic"), agent, steps, seed=1, watch_gate=True)
         a, _ = linear_matrices(rec["info"]["sigma"], 0.435, 9.81)
         true_eig = np.linalg.eigvals(a)
