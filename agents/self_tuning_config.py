@@ -68,10 +68,11 @@ class SelfTuningConfig:
     """Excitation of the upright windows."""
     hanging_excitation: ExcitationConfig = field(default_factory=_hanging_excitation)
     """Excitation of the hanging identification (wider angle bounds)."""
-    candidate: str = "rls"
-    """The model a converged window proposes: ``"rls"`` (the RLS σ̂ (16)-(19)) or
-    ``"window-ls"`` (least squares on the window's recent samples, from the credibility
-    statistics; ``agents.self_tuning.SelfTuningLQR._candidate``)."""
+    candidate: str = "window-ls"
+    """The model a converged window proposes: ``"window-ls"`` (least squares on the window's
+    recent samples, from the credibility statistics; ``agents.self_tuning.SelfTuningLQR.
+    _candidate``) or ``"rls"`` (the RLS σ̂ (16)-(19) as it stands, mostly the window's last
+    second). An emergency redesign always takes the RLS σ̂."""
     p0: float = 1e2
     """Initial RLS covariance p0·I at each window."""
     lambda0: float = 0.98

@@ -49,11 +49,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "first-window": {"hold": "first-window"},
     "tau45": {"tau_f": 0.045},
     "tau60": {"tau_f": 0.06},
-    "pendulum-row-tau-f": {"pendulum_tau_f": None},
-    "pendulum-row-100ms": {"pendulum_tau_f": 0.1},
-    "all-free-100ms": {"fixed": (), "pendulum_tau_f": 0.1},
-    "window-ls": {"candidate": "window-ls"},
-    "window-ls-all-free": {"candidate": "window-ls", "fixed": ()},
+    "pendulum-row-tau-f": {"pendulum_tau_f": None, "candidate": "rls"},
+    "rls-candidate": {"candidate": "rls"},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
 what ``make_agent("self-tuning")`` builds; ``nominal-fixed`` holds σ1, σ6 at the nominal values
@@ -61,11 +58,10 @@ all along (the agent before issue 11); ``all-free`` estimates all six in every w
 ``first-window`` (today's default, spelled out) estimates all six in the first window and holds
 σ1, σ6 at that window's values afterwards; ``tau45`` and ``tau60`` are the default with a
 slower regressor filter (τf = 0.045 s, the paper's section 6 value, and 0.06 s);
-``pendulum-row-tau-f`` filters the pendulum row with τf like the arm row (the agent before the
-pendulum row got its own filter, ``pendulum_tau_f``), ``pendulum-row-100ms`` with 0.1 s, and
-``all-free-100ms`` is that with all six free in every window; ``window-ls`` proposes the
-least-squares fit on the window's recent samples instead of the RLS σ̂ (``candidate``),
-``window-ls-all-free`` that with all six free."""
+``pendulum-row-tau-f`` is the agent before the identification changes of issue 11's upright
+target: the pendulum row filtered with τf like the arm row (no ``pendulum_tau_f``) and the RLS
+σ̂ as the window's candidate; ``rls-candidate`` is today's default with the RLS σ̂ as the
+candidate instead of the window's least-squares fit."""
 
 TOL = 0.05
 """Relative tolerance of the σ̂ and gain figures."""
