@@ -13,7 +13,9 @@ Per sample (one compiled kernel, ``st_step``):
    nonlinear remainders (e.g. (1 − cos θ2)·θ̈1) are filtered as products by G0(τf), their
    velocities and accelerations taken from fast G1/G2 filters (τs = 1 ms, the rest of the
    regressor delayed by their 3τs lag), instead of being
-   products of τf-filtered signals (``build_regressor``);
+   products of τf-filtered signals (``build_regressor``); the pendulum row of Φ (output 0)
+   has a filter of its own, τp = ``pendulum_tau_f`` (default 0.06 s; ``regressor_taus``): the
+   encoder-quantization noise of its θ̈2 column otherwise shrinks σ̂2, σ̂3, σ̂5 together;
 4. regressor Φ of (5) (or (21) in the hanging position) and y = [i_a, 0];
 5. RLS (16)-(19) (``agents.rls``) when estimating, and the eigenvalue gate (``agents.gate``).
 
@@ -31,8 +33,9 @@ Phases (``phase``):
   slower than ``excite_speed_max`` (a slow ramp is tracked window by window; during a fast one
   the excitation waits, and an open window pauses).
 - ``"estimate"``: excitation on, RLS on (P reset to p0·I, λ to λ0, σ̂ kept as the prior), gate
-  on. When the gate has converged (after at least ``min_estimate_time``), σ̂ must be credible
-  on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
+  on. When the gate has converged (after at least ``min_estimate_time``), the window's
+  candidate (``candidate``: by default the least-squares fit on its recent samples, else the
+  RLS σ̂) must be credible on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
   the model in use on the recent samples, the two half-window fits agree, and the new gain
   keeps a stability margin on σ̂ and on both half fits). Then F is replaced and the excitation
   fades out → ``"balance"``. If the halves do not agree yet the window goes on; any other
