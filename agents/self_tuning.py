@@ -436,8 +436,11 @@ class SelfTuningLQR(PerEnvAgent):
         self.gate = EigenvalueGate(self.l1, self.g, window=cfg.gate_window, every=cfg.gate_every, tol=cfg.gate_tol)
         self.estimator = StateEstimator(cfg.tau_v, self.control_dt, math.pi if cfg.task == "hanging" else 0.0)
         tau_p = cfg.tau_f if cfg.pendulum_tau_f is None or cfg.regressor == "paper" else cfg.pendulum_tau_f
-        taus = regressor_taus(cfg.tau_f, tau_p, cfg.tau_s)
-        self.fb = packed_bank(REG_KINDS, taus, self.control_dt)
+        # upright: the pendulum row's own τp; hanging (regressor (21), large swings, where the
+        # quantization noise does not matter): one τf for both rows, as the paper
+        self._fb_upright = packed_bank(REG_KINDS, regressor_taus(cfg.tau_f, tau_p, cfg.tau_s), self.control_dt)
+        self._fb_hanging = packed_bank(REG_KINDS, regressor_taus(cfg.tau_f, cfg.tau_f, cfg.tau_s), self.control_dt)
+        self.fb = self._fb_upright.copy()
         self.io = np.zeros((2, N_CH))
         self.delay = max(1, int(round(3.0 * cfg.tau_s / self.control_dt)))
         self.dline = np.zeros((self.delay + 1, C_F_DTH1 + 1))
@@ -498,6 +501,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._hanging = c.task == "hanging"
         self._configure_sc(self._hanging)
         self.estimator.reference = math.pi if self._hanging else 0.0
+        self._regressor_filters(self._hanging)
         self.fb[:, 8:] = 0.0
         self.estimator.reset()
         self.gate.reset()
@@ -671,6 +675,7 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_EXC_CUR] = 0.0
         sc[S_STOPPED] = 0.0
         self._hanging = False
+        self._regressor_filters(False)
         self._configure_sc(False)
         est.reference = 0.0
         sc[S_INIT] = 0.0  # the regressor bank restarts at steady state at the next sample
@@ -954,13 +959,20 @@ class SelfTuningLQR(PerEnvAgent):
         self.rls.theta[:] = s
         return True, verdict.reason
 
+    def _regressor_filters(self, hanging: bool) -> None:
+        """Coefficients of the regressor bank for the hanging or the upright regressor, in place
+        (the state is left alone: the caller restarts it)."""
+        self.fb[:, :8] = (self._fb_hanging if hanging else self._fb_upright)[:, :8]
+
     def _candidate(self, order: list[int], emergency: bool) -> NDArray[np.float64]:
         """The model a window proposes (6,): the RLS σ̂, or with ``candidate="window-ls"`` the
         least-squares fit of the free entries on the window's recent samples (``order``, the
         fixed entries at σ̂'s values), which weighs them all alike where the RLS's rising λ
-        leaves mostly the last second. An emergency keeps the RLS σ̂ (its window is short)."""
+        leaves mostly the last second. An emergency keeps the RLS σ̂ (its window is short), and so
+        does the hanging identification: with the upright settings there, its worst σ̂4, σ̂6
+        errors on 20 held-out commissioning plants grew from 11 %, 3 % to 91 %, 41 %."""
         s = self.rls.theta.copy()
-        if self.config.candidate != "window-ls" or emergency:
+        if self.config.candidate != "window-ls" or emergency or self._hanging:
             return s
         fit = window_fit(self.stats, order, s, self.rls.free)
         return s if fit is None else fit
