@@ -149,3 +149,19 @@ def test_window_fit_is_least_squares_on_the_chosen_segments() -> None:
     assert window_fit(stats, [2], held, free) is None  # one segment is no window
     with pytest.raises(InvalidOptionError, match=r"candidate: expected one of \['rls', 'window-ls'\]"):
         SelfTuningConfig(candidate="batch")
+
+
+def test_hanging_identification_keeps_one_filter_and_upright_gets_the_pendulum_row_filter() -> None:
+    from agents.filters import packed_bank
+    from agents.self_tuning import REG_KINDS, regressor_taus
+
+    agent = SelfTuningLQR(obs_mode="sensors", task="hanging", tau_f=0.03, pendulum_tau_f=0.06)
+    one = packed_bank(REG_KINDS, regressor_taus(0.03, 0.03, 1e-3), DT)
+    own = packed_bank(REG_KINDS, regressor_taus(0.03, 0.06, 1e-3), DT)
+    np.testing.assert_array_equal(agent.fb[:, :8], one[:, :8])
+    agent.enter_balance(agent.nominal_gain)
+    np.testing.assert_array_equal(agent.fb[:, :8], own[:, :8])
+    agent.reset()  # back to the hanging start
+    np.testing.assert_array_equal(agent.fb[:, :8], one[:, :8])
+    upright = SelfTuningLQR(obs_mode="sensors", tau_f=0.03, pendulum_tau_f=0.06)
+    np.testing.assert_array_equal(upright.fb[:, :8], own[:, :8])
