@@ -238,8 +238,7 @@ class CommissioningPipeline(PerEnvAgent):
         if target == "balance":
             # re-centre θ2 (the swing-up may have turned the pendulum over) and start the
             # balance with the gain in use; the extension trigger counts from here
-            self.tuner.enter_balance(self.tuner.gain, sigma=self.tuner.sigma_design,
-                                     extension=min(max(d, 0.0), self.params.stroke))
+            self.tuner.enter_balance(self.tuner.gain, sigma=self.tuner.sigma_design, extension=d)
             if self._t_catch is None:
                 self._t_catch = t
                 self.durations["swing_up"] = t - self.durations.get("identify", 0.0)

@@ -122,6 +122,9 @@ from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams, sigma
 
 PHASES = ("balance", "settle", "estimate", "identify", "hanging")
+EXTENSION_TOL = 1e-6
+"""[m] How far outside [0, stroke] a measured extension may read (float32 rounding, noise)
+and still be taken as the nearest end by ``enter_balance``."""
 
 # ---- layout of the scalar array ``sc`` of the kernel (configuration, then state)
 (
@@ -667,14 +670,18 @@ class SelfTuningLQR(PerEnvAgent):
           length it was designed for (default: the last measured one): the extension trigger
           counts from there.
 
-        Raises ``InvalidOptionError`` for a gain or σ that is not finite or of the wrong shape.
+        Raises ``InvalidOptionError`` for a gain or σ that is not finite or of the wrong shape,
+        or an extension outside [0, stroke] by more than ``EXTENSION_TOL`` (a reading within it
+        is clipped).
         """
         f = np.asarray(gain, dtype=np.float64).reshape(-1)
         if f.shape != (4,) or not np.all(np.isfinite(f)):
             raise InvalidOptionError(f"gain: expected 4 finite numbers, found {gain!r}")
         model = _six("sigma", sigma, self.rls.theta)
         d = self._last[2] if extension is None else float(extension)
-        validate.real("extension", d, lo=0.0, hi=self.params.stroke, unit="m")
+        # a measured extension travels as float32: full stroke reads 0.6000000238 m
+        validate.real("extension", d, lo=-EXTENSION_TOL, hi=self.params.stroke + EXTENSION_TOL, unit="m")
+        d = min(max(d, 0.0), self.params.stroke)
         sc = self.sc
         shift = sc[S_REF2]  # θ2 − 0 = (θ2 − ref) + ref
         est = self.estimator

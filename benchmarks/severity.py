@@ -21,7 +21,7 @@ extension-speed    peak speed v of a sinusoidal extension       v = 1, 2, 4, 8 m
 sensors            degradation grade: encoders, current noise   1, 2, 3, 4 (table below)     bal.
                    and measurement delay together; step
                    0 → 0.5 m at 0.5 s
-swingup            extension d held during a swing-up from      d = 0, 0.2, 0.4, 0.55 m      swing
+swingup            extension d held during a swing-up from      d = 0, 0.2, 0.4, 0.6 m       swing
                    hanging (``task="swingup"``) on a plant of
                    the ``mismatch`` family at s = 1
 taps               impulse J [N·m·s] on the pendulum joint at   0.02, 0.05, 0.1, 0.2         bal.
@@ -39,8 +39,8 @@ horizon and |θ2| (wrapped) stays below 0.2 rad over its last second (``benchmar
 .UP_THETA2``, ``UP_WINDOW``): caught and held. An agent that cannot swing up (its factory does not take ``task``) is *n/a* in
 ``swingup``, not a failure.
 
-The swing-up levels stop at 0.55 m: at full stroke the measured extension (float32) reads
-0.6000000238 m, which the commissioning pipeline refuses as outside [0, 0.6] (reported).
+The swing-up levels go to full stroke (0.6 m), whose float32 reading (0.6000000238 m) the
+pipeline takes as the stroke (``agents.self_tuning.EXTENSION_TOL``).
 
 Which agents are told what: every agent is built from ``PlantParams()`` (the nominal plant),
 except that in a family that changes the plant (``changes_plant``: mismatch, swingup) the
@@ -173,7 +173,7 @@ FAMILIES: dict[str, SeverityFamily] = {
         SeverityFamily("sensors", "sensor grade (encoders 1024 → 128 counts, noise 0.1 → 0.8 A, delay 0 → 1); "
                        "step 0 → 0.5 m at 0.5 s", "grade", (1.0, 2.0, 3.0, 4.0), 4.0),
         SeverityFamily("swingup", "swing-up from hanging with the extension held at d, plant of spread 1 "
-                       "(told the nominal)", "m", (0.0, 0.2, 0.4, 0.55), 10.0, task="swingup", changes_plant=True),
+                       "(told the nominal)", "m", (0.0, 0.2, 0.4, 0.6), 10.0, task="swingup", changes_plant=True),
         SeverityFamily("taps", "pendulum tap of impulse J at t = 1 s, d = 0.3 m", "N·m·s",
                        (0.02, 0.05, 0.1, 0.2), 4.0, needs_option="disturbances"),
     )

@@ -271,3 +271,15 @@ def test_enter_balance_keeps_the_velocity_estimate_continuous() -> None:
     np.testing.assert_array_equal(agent.gain, f)
     with pytest.raises(InvalidOptionError, match="gain: expected 4 finite numbers"):
         agent.enter_balance([1.0, 2.0])
+
+
+def test_enter_balance_takes_a_full_stroke_reading_in_float32() -> None:
+    # the wire's float32 reads full stroke as 0.6000000238 m (the pipeline refused it at the catch)
+    agent = SelfTuningLQR(obs_mode="sensors", task="hanging")
+    f = design_gain(T1, 0.435, 9.81)
+    full = float(np.float32(agent.params.stroke))
+    assert full > agent.params.stroke
+    agent.enter_balance(f, extension=full)
+    assert agent.phase == "balance"
+    with pytest.raises(InvalidOptionError, match="extension: expected a finite number in"):
+        agent.enter_balance(f, extension=agent.params.stroke + 0.01)
