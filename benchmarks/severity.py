@@ -173,7 +173,7 @@ FAMILIES: dict[str, SeverityFamily] = {
         SeverityFamily("sensors", "sensor grade (encoders 1024 → 128 counts, noise 0.1 → 0.8 A, delay 0 → 1); "
                        "step 0 → 0.5 m at 0.5 s", "grade", (1.0, 2.0, 3.0, 4.0), 4.0),
         SeverityFamily("swingup", "swing-up from hanging with the extension held at d, plant of spread 1 "
-                       "(told the nominal)", "m", (0.0, 0.2, 0.4, 0.6), 10.0, task="swingup", changes_plant=True),
+                       "(told the nominal)", "m", (0.0, 0.2, 0.4, 0.6), 20.0, task="swingup", changes_plant=True),
         SeverityFamily("taps", "pendulum tap of impulse J at t = 1 s, d = 0.3 m", "N·m·s",
                        (0.02, 0.05, 0.1, 0.2), 4.0, needs_option="disturbances"),
     )
