@@ -88,7 +88,7 @@ def test_levels_increase_and_each_seed_keeps_its_direction() -> None:
     assert all(a["counts"] > b["counts"] and a["current_noise_std"] < b["current_noise_std"]
                and a["delay_samples"] <= b["delay_samples"] for a, b in zip(grades, grades[1:]))
     taps = severity.FAMILIES["taps"]
-    assert taps.options(0.04, 3)["disturbances"] == [{"kind": "tap", "time": 1.0, "impulse": 0.04}]
+    assert taps.options(0.05, 3)["disturbances"] == [{"kind": "tap", "time": 1.0, "impulse": 0.05}]
 
 
 def test_survived_level_needs_every_milder_level() -> None:

@@ -55,7 +55,9 @@ def test_commission_then_deploy_on_a_non_nominal_emulated_rig(tmp_path: Path) ->
                           "--json", str(report)])
         assert rc == 0
         r = json.loads(report.read_text())
-        assert r["ended_by"] == "time" and r["max_abs_theta2"] < 0.3
+        # "truncated": the run's step cap (5 s of device time) came before 5 s of wall time, as
+        # it does in lockstep on a fast machine; either way it balanced to the end
+        assert r["ended_by"] in ("time", "truncated") and r["max_abs_theta2"] < 0.3
 
 
 def test_bad_rig_file_is_a_usage_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

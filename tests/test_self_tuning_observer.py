@@ -123,8 +123,10 @@ def _golden_run(**kw: object) -> tuple[np.ndarray, SelfTuningLQR]:
 
 def test_filter_option_reproduces_the_agent_before_the_observer() -> None:
     # the commands of the self-tuning agent before the observer existed (commit 79e6d3c, same
-    # script): balance, an extension trigger, a window, a redesign
-    us, agent = _golden_run(estimator="filter")
+    # script): balance, an extension trigger, a window, a redesign; with that commit's
+    # identification settings (one τf for both rows, the RLS σ̂ as the window's candidate),
+    # which later became options
+    us, agent = _golden_run(estimator="filter", pendulum_tau_f=None, candidate="rls")
     assert [e["event"] for e in agent.events] == ["trigger", "estimate", "redesign"]
     before = [0.8745865821838379, 0.2691594958305359, 0.047935497015714645, -0.08927783370018005,
               -1.2660692930221558, -0.16032707691192627]
