@@ -34,26 +34,12 @@ from agents.swingup_agent import SwingUpFixedLQR
 from rip_env.linear import linear_matrices
 from rip_env.params import TABLE1_SIGMA
 
-def _record(n: int) -> np.ndarray:
-    env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", max_episode_steps=10**7)
-    agent = SelfTuningLQR(obs_mode="sensors", start_estimation=True, auto_redesign=False)
-    obs, _ = env.reset(seed=0)
-    out = np.empty((n, 4), dtype=np.float32)
-    for k in range(n):
-        out[k] = obs
-        a, _ = agent.predict(obs)
-        obs, _, term, _, _ = env.step(a)
-        if term:
-            obs, _ = env.reset()
-            agent.reset()
-    env.close()
-    return out
-
-
-def _record_swingup(n: int) -> np.ndarray:
-    """Observations of a swing-up from hanging (``task="swingup"``, the first ~3.7 s swing)."""
-    env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", task="swingup", max_episode_steps=10**7)
-    agent = SwingUpFixedLQR(obs_mode="sensors")
+def _record(n: int, make: Any = None, task: str = "balance") -> np.ndarray:
+    """Observations of ``n`` steps of the agent ``make()`` (default: the self-tuning agent with
+    its window open) on ``task`` from seed 0, for timing predict on real inputs."""
+    env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", task=task, max_episode_steps=10**7)
+    agent = make() if make is not None else SelfTuningLQR(obs_mode="sensors", start_estimation=True,
+                                                          auto_redesign=False)
     obs, _ = env.reset(seed=0)
     out = np.empty((n, 4), dtype=np.float32)
     for k in range(n):
@@ -113,7 +99,8 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
         _row("OracleLQR.predict (estimator='filter')", _time_predict(
             lambda: OracleLQR(obs_mode="sensors", estimator="filter"), obs, repeats)),
         _row("SwingUpFixedLQR.predict (swing-up)", _time_predict(
-            lambda: SwingUpFixedLQR(obs_mode="sensors"), _record_swingup(min(n, 3000)), repeats),
+            lambda: SwingUpFixedLQR(obs_mode="sensors"),
+            _record(min(n, 3000), lambda: SwingUpFixedLQR(obs_mode="sensors"), "swingup"), repeats),
             target="median ≤ 10 µs", note="energy pumping + catch test, from hanging"),
     ]
     by_name = {r["name"]: r for r in rows}

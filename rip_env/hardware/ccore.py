@@ -24,7 +24,6 @@ from pathlib import Path
 
 import numpy as np
 
-from rip_env.backends.sim import SimBackend
 from rip_env.errors import InvalidOptionError
 from rip_env.hardware import protocol as P
 from rip_env.hardware.framing import DecoderCounters
@@ -34,7 +33,6 @@ FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "firmware"
 """The C sources (a checkout's ``firmware/``)."""
 LIBRARY = FIRMWARE_DIR / "build" / "host" / "librip_core.so"
 """The host build of the core [path]."""
-_HANGING = np.array([0.0, 0.0, math.pi, 0.0])
 _MAX_PAYLOAD = 77
 _TELEMETRY_SIZE = 50
 
@@ -255,26 +253,16 @@ class CDevice:
 
     def __init__(self, config: object = None, params: PlantParams | None = None,
                  sensors: SensorParams | None = None) -> None:
-        from rip_env.hardware.emulator import DeviceConfig
+        from rip_env.hardware.emulator import DeviceConfig, device_plant
 
         self._lib = load()
         self.config = config or DeviceConfig()
         self.params = params or PlantParams()
         self.sensors = sensors or SensorParams()
-        if self.sensors.arm_counts_per_rev <= 0 or self.sensors.pendulum_counts_per_rev <= 0:
-            raise InvalidOptionError(
-                "emulator sensors: expected encoders with counts per revolution > 0, found "
-                f"{self.sensors.arm_counts_per_rev} and {self.sensors.pendulum_counts_per_rev}"
-            )
-        period = self.config.period
-        self.plant = SimBackend(self.params, self.sensors, period, self.config.physics_dt or period)
+        # The same plant, generator and warm-up as Device (the same draws, in the same order).
+        self.plant, self._rng, self.last = device_plant(self.config, self.params, self.sensors)
         self._q1 = 2.0 * math.pi / self.sensors.arm_counts_per_rev
         self._q2 = 2.0 * math.pi / self.sensors.pendulum_counts_per_rev
-        self._rng = np.random.default_rng(self.config.seed)
-        # The same warm-up as Device (and the same draws from the generator, in the same order).
-        self.plant.reset(self._rng, _HANGING, 0.0)
-        self.plant.step(0.0, 0.0)
-        self.last = self.plant.reset(self._rng, _HANGING, 0.0)
         self.busy_refusals = 0
         """Second TCP clients answered with BUSY."""
         self._outbox: list[bytes] = []

@@ -106,6 +106,27 @@ class DeviceConfig:
         return 1.0 / self.sample_rate
 
 
+def device_plant(
+    config: DeviceConfig, params: PlantParams, sensors: SensorParams
+) -> tuple[SimBackend, np.random.Generator, Any]:
+    """The plant behind a device's HAL (Python ``Device`` and the C core's ``CDevice`` alike):
+    the ``SimBackend``, its generator (seeded with ``config.seed``) and the first measurement,
+    hanging at rest. Raises ``InvalidOptionError`` for encoders without counts."""
+    if sensors.arm_counts_per_rev <= 0 or sensors.pendulum_counts_per_rev <= 0:
+        raise InvalidOptionError(
+            "emulator sensors: expected encoders with counts per revolution > 0, found "
+            f"{sensors.arm_counts_per_rev} and {sensors.pendulum_counts_per_rev}"
+        )
+    period = config.period
+    plant = SimBackend(params, sensors, period, config.physics_dt or period)
+    rng = np.random.default_rng(config.seed)
+    # One step before the clock starts loads the compiled kernels (JIT or cache), which
+    # would otherwise stall the first real-time sample by a few hundred milliseconds.
+    plant.reset(rng, _HANGING, 0.0)
+    plant.step(0.0, 0.0)
+    return plant, rng, plant.reset(rng, _HANGING, 0.0)
+
+
 class Device:
     """The firmware's per-sample logic over a ``SimBackend`` plant.
 
@@ -123,23 +144,12 @@ class Device:
         self.config = config or DeviceConfig()
         self.params = params or PlantParams()
         self.sensors = sensors or SensorParams()
-        if self.sensors.arm_counts_per_rev <= 0 or self.sensors.pendulum_counts_per_rev <= 0:
-            raise InvalidOptionError(
-                "emulator sensors: expected encoders with counts per revolution > 0, found "
-                f"{self.sensors.arm_counts_per_rev} and {self.sensors.pendulum_counts_per_rev}"
-            )
+        self.plant, self._rng, self.last = device_plant(self.config, self.params, self.sensors)
         period = self.config.period
-        self.plant = SimBackend(self.params, self.sensors, period, self.config.physics_dt or period)
         self._q1 = 2.0 * math.pi / self.sensors.arm_counts_per_rev
         self._q2 = 2.0 * math.pi / self.sensors.pendulum_counts_per_rev
         self._period_us = round(period * 1e6)
         self._watchdog_samples = max(1, math.ceil(self.config.watchdog_timeout / period - 1e-9))
-        self._rng = np.random.default_rng(self.config.seed)
-        # One step before the clock starts loads the compiled kernels (JIT or cache), which
-        # would otherwise stall the first real-time sample by a few hundred milliseconds.
-        self.plant.reset(self._rng, _HANGING, 0.0)
-        self.plant.step(0.0, 0.0)
-        self.last = self.plant.reset(self._rng, _HANGING, 0.0)
         self.rx_errors = 0
         self.non_finite = 0
         """Frames refused for a NaN or infinite float field (also counted in ``rx_errors``)."""
