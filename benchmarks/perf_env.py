@@ -24,7 +24,7 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 Every row carries the 1-minute load average when it was measured (``load_avg``): on a shared
 machine the absolute figures, and the thread speedups most of all, depend on it.
 
-Run ``python benchmarks/perf_env.py [--quick] [--repeats R]``; ``benchmarks/perf.py`` imports
+Run ``python benchmarks/perf_env.py [--quick] [--repeats R] [--sections single,vector,growth,threads,cold]``; ``benchmarks/perf.py`` imports
 ``run``.
 """
 
@@ -119,11 +119,21 @@ def _row(name: str, value: float, unit: str, **extra: Any) -> dict[str, Any]:
     return row
 
 
-def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
-    """Measure and return the rows described in the module docstring.
+SECTIONS = ("single", "vector", "growth", "threads", "cold")
+"""Groups of rows ``run`` can be limited to: the single env, the vector env at 1024 with the
+physics floor, the cost growth, the threads, the cold start."""
+
+
+def run(
+    repeats: int = 5, quick: bool = False, sections: tuple[str, ...] = SECTIONS
+) -> list[dict[str, Any]]:
+    """Measure and return the rows described in the module docstring (those of ``sections``).
 
     ``quick`` shortens every timed run (figures noisier, same rows).
     """
+    unknown = sorted(set(sections) - set(SECTIONS))
+    if unknown:
+        raise ValueError(f"sections: expected names from {SECTIONS}, found {unknown}")
     import gymnasium as gym
     import numba
 
@@ -132,17 +142,36 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     single_steps = 4000 if quick else 20000
 
-    ours_env = gym.make(ENV_ID)
-    pend_env = gym.make("Pendulum-v1")
-    ours, pend = _median_rates(
-        _single_rate(ours_env, single_steps), _single_rate(pend_env, single_steps), repeats
-    )
-    rows.append(_row(
-        f"single env {ENV_ID} (gym.make, realistic sensors, 1 ms)", ours, "steps/s",
-        baseline="Pendulum-v1 (gym.make)", baseline_value=pend, ratio=ours / pend,
-        target=">= 1.0",
-    ))
+    if "single" in sections:
+        ours_env = gym.make(ENV_ID)
+        pend_env = gym.make("Pendulum-v1")
+        ours, pend = _median_rates(
+            _single_rate(ours_env, single_steps), _single_rate(pend_env, single_steps), repeats
+        )
+        rows.append(_row(
+            f"single env {ENV_ID} (gym.make, realistic sensors, 1 ms)", ours, "steps/s",
+            baseline="Pendulum-v1 (gym.make)", baseline_value=pend, ratio=ours / pend,
+            target=">= 1.0",
+        ))
+    if "vector" in sections:
+        rows.extend(_vector_rows(repeats, quick))
+    if "growth" in sections:
+        rows.extend(_growth_rows(repeats, quick))
+    if "threads" in sections:
+        rows.extend(_thread_rows(repeats, quick))
+    if "cold" in sections:
+        from benchmarks import cold_start
 
+        rows.extend(cold_start.run(repeats=1))
+    return rows
+
+
+def _vector_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
+    """The vector env at ``VECTOR_N`` (one thread, ``parallel=True``), the physics floor and
+    the full step against it."""
+    import numba
+
+    rows: list[dict[str, Any]] = []
     vec_steps = 30 if quick else 200
     cp_env, cp_act = _cartpole(VECTOR_N)
     cp_rate = _vector_rate(cp_env, vec_steps, cp_act)
@@ -202,7 +231,12 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
         target=">= 0.5",
     ))
     serial_env.close()
+    return rows
 
+
+def _growth_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
+    """µs per vector step against CartPoleVectorEnv for N in ``GROWTH_N``."""
+    rows: list[dict[str, Any]] = []
     for n in GROWTH_N:
         steps = max(5, (20_000 if quick else 200_000) // n)
         env, act = _ours(n)
@@ -217,7 +251,14 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             target=">= 1.0",
         ))
         env.close()
+    return rows
 
+
+def _thread_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
+    """``parallel=True`` against one thread for N in ``THREAD_N``."""
+    import numba
+
+    rows: list[dict[str, Any]] = []
     for n in THREAD_N:
         steps = max(5, (20_000 if quick else 100_000) // n)
         env, act = _ours(n)
@@ -232,10 +273,6 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
         ))
         env.close()
         par_env.close()
-
-    from benchmarks import cold_start
-
-    rows.extend(cold_start.run(repeats=1))
     return rows
 
 
@@ -244,12 +281,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="short timed runs (< 1 min)")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (median)")
+    parser.add_argument("--sections", default=",".join(SECTIONS),
+                        help=f"comma-separated, from {SECTIONS} (default: all)")
     args = parser.parse_args()
+    sections = tuple(x for x in args.sections.split(",") if x)
+    unknown = sorted(set(sections) - set(SECTIONS))
+    if unknown:
+        parser.error(f"--sections: expected names from {SECTIONS}, found {unknown}")
     if __package__ in (None, ""):
         sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
     from benchmarks.perf import markdown_table
 
-    print(markdown_table({"perf_env": run(repeats=args.repeats, quick=args.quick)}))
+    print(markdown_table({"perf_env": run(repeats=args.repeats, quick=args.quick, sections=sections)}))
 
 
 if __name__ == "__main__":

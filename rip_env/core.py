@@ -42,8 +42,8 @@ array               shape       content
 ``ext``             (3, N)      true extension [d m, ḋ m/s, d̈ m/s²]
 ``current``         (N,)        true motor current [A]
 ``steps``           (N,) int64  control periods since reset
-``rng``             (2, N)      int64: each env generator's ``rip_env.bitgen.generator_pointers``
-                                (its noise draws u ∈ [0, 1); ν = Φ⁻¹(u):
+``pcg``             (4, N)      uint64: each env generator's PCG64 state (``rip_env.bitgen``:
+                                ``pcg64_load``; its noise draws u ∈ [0, 1); ν = Φ⁻¹(u):
                                 ``rip_env.sensors.normal_quantile``)
 ``out``, ``held``   (4, N)      newest and previous sensor sample [θ1, θ2, i, d]
 ``delay``           (N,) bool   report ``held`` (one sample late) instead of ``out``
@@ -69,7 +69,7 @@ from numpy.typing import NDArray
 from typing import Any
 
 from rip_env import bitgen, dynamics, extension, params, sensors, simd, task, vecmath
-from rip_env.bitgen import next_double
+from rip_env.bitgen import next_double, pcg64_draw, pcg64_step
 from rip_env.dynamics import Coefficients, advance, advance_columns, coefficients, coefficients_at
 from rip_env.extension import profile_value
 from rip_env.jitcache import source_stamp
@@ -178,7 +178,7 @@ def step_block(
     ext: NDArray[np.float64],
     current: NDArray[np.float64],
     steps: NDArray[np.int64],
-    rng: NDArray[np.int64],
+    pcg: NDArray[np.uint64],
     out: NDArray[np.float64],
     held: NDArray[np.float64],
     delay: NDArray[np.bool_],
@@ -224,12 +224,17 @@ def step_block(
     u = inputs[0, lo:hi]
     tg = inputs[1, lo:hi]
     nz = inputs[2, lo:hi]
-    # Each env's uniform noise draw from its generator (a call: kept out of the SIMD loops; a
-    # resetting env draws nothing, its reset draws right after this step), and the extension
-    # target of a constant profile (profile_value returns values[0] for every t >= 0).
+    # Each env's uniform noise draw from its generator's state (a resetting env draws nothing:
+    # its state is kept, and its reset draws right after this step), and the extension target
+    # of a constant profile (profile_value returns values[0] for every t >= 0). Every lane
+    # computes the draw and keeps it or not, so that the loop vectorizes.
     for j in range(m):
         k = lo + j
-        nz[j] = 0.5 if resetting[k] else next_double(rng[0, k], rng[1, k])
+        s_lo, s_hi, draw = pcg64_step(pcg[0, k], pcg[1, k], pcg[2, k], pcg[3, k])
+        keep_state = resetting[k]
+        nz[j] = 0.5 if keep_state else draw
+        pcg[0, k] = pcg[0, k] if keep_state else s_lo
+        pcg[1, k] = pcg[1, k] if keep_state else s_hi
         tg[j] = values[k, 0]
     # Scalar pass for the other profiles (they differ in length).
     for j in range(m):
@@ -324,7 +329,7 @@ def reset_columns(
     ks: NDArray[np.int64],
     n_ks: int,
     fast: NDArray[np.bool_],
-    rng: NDArray[np.int64],
+    pcg: NDArray[np.uint64],
     x_low: float,
     x_width: float,
     x_fixed: NDArray[np.float64],
@@ -361,7 +366,7 @@ def reset_columns(
 
     The default plant, sensor and profile columns (``*0``, layout of the module docstring, with
     ``times0``, ``values0``, ``wave0`` one row per env) replace the episode's. Env k's generator
-    (``rng[:, k]``, ``rip_env.bitgen``) draws what the single env's reset draws, in order: with
+    (``pcg[:, k]``, ``rip_env.bitgen``) draws what the single env's reset draws, in order: with
     ``x_width >= 0`` four uniforms for the initial state x_fixed + (x_low + x_width·u) (the
     single env's ``uniform(-init_noise, init_noise, 4)``, whose value is low + (high - low)·u,
     plus its offset: 0 for the balance task, [0, 0, π, 0] for the swing-up task), then the
@@ -388,14 +393,13 @@ def reset_columns(
         n_points[k] = m
         for i in range(3):
             wave[k, i] = wave0[k, i]
-        fn, state = rng[0, k], rng[1, k]
         for i in range(4):
             x[i, k] = (
-                x_fixed[i] + (x_low + x_width * next_double(fn, state))
+                x_fixed[i] + (x_low + x_width * pcg64_draw(pcg, k))
                 if x_width >= 0.0
                 else x_fixed[i]
             )
-        u = next_double(fn, state)
+        u = pcg64_draw(pcg, k)
         d = target0[k]
         ext[0, k], ext[1, k], ext[2, k] = d, 0.0, 0.0
         current[k] = 0.0
@@ -463,7 +467,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         ext: NDArray[np.float64],
         current: NDArray[np.float64],
         steps: NDArray[np.int64],
-        rng: NDArray[np.int64],
+        pcg: NDArray[np.uint64],
         out: NDArray[np.float64],
         held: NDArray[np.float64],
         delay: NDArray[np.bool_],
@@ -501,8 +505,9 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         ``reset_columns`` for the envs done at the previous step (``list_resets``).
 
         ``inputs`` (3, N): row 0 the commands [A]; rows 1 and 2 are written (the extension
-        targets and noise draws). ``rng`` (2, N) int64: each env's ``generator_pointers``
-        (``rip_env.bitgen``), from which its noise and its resets draw. Envs with
+        targets and noise draws). ``pcg`` (4, N) uint64: each env generator's PCG64 state
+        (``rip_env.bitgen.pcg64_load``), from which its noise and its resets draw, advanced in
+        place. Envs with
         ``fast[k]`` False (a default profile that itself draws) are listed but not reset: the
         caller resets them after the call. The ``*0`` arrays, ``x_low``, ``x_width`` and
         ``x_fixed`` are the default episodes (``reset_columns``).
@@ -519,11 +524,11 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         for b in range((n + BLOCK - 1) // BLOCK):
             step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
-                rng, out, held, delay, times, values, n_points, wave, h, n_sub,
+                pcg, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
         reset_columns(
-            resets, n_reset, fast, rng, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
+            resets, n_reset, fast, pcg, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
             times0, values0, n_points0, wave0, target0, c, decay, sc, x, ext, current, steps,
             out, held, delay, times, values, n_points, wave, cfg, last, obs, info,
         )
@@ -542,7 +547,7 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         ext: NDArray[np.float64],
         current: NDArray[np.float64],
         steps: NDArray[np.int64],
-        rng: NDArray[np.int64],
+        pcg: NDArray[np.uint64],
         out: NDArray[np.float64],
         held: NDArray[np.float64],
         delay: NDArray[np.bool_],
@@ -591,11 +596,11 @@ def _entry_points(stamp: str) -> tuple[Any, Any, Any]:
         for b in numba.prange((n + BLOCK - 1) // BLOCK):
             step_block(
                 b, resetting, inputs, c, decay, sc, x, ext, current, steps,
-                rng, out, held, delay, times, values, n_points, wave, h, n_sub,
+                pcg, out, held, delay, times, values, n_points, wave, h, n_sub,
                 control_dt, max_steps, cfg, last, obs, rew, term, trunc, info,
             )
         reset_columns(
-            resets, n_reset, fast, rng, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
+            resets, n_reset, fast, pcg, x_low, x_width, x_fixed, c0, decay0, sc0, delay0,
             times0, values0, n_points0, wave0, target0, c, decay, sc, x, ext, current, steps,
             out, held, delay, times, values, n_points, wave, cfg, last, obs, info,
         )

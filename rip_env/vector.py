@@ -56,7 +56,7 @@ from numpy.typing import NDArray
 from rip_env import EPISODE_SECONDS
 from rip_env.backends.base import Measurement
 from rip_env.backends.sim import SimBackend
-from rip_env.bitgen import generator_pointers
+from rip_env.bitgen import pcg64_load, pcg64_store
 from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
 from rip_env.disturbances import INFO_KEYS, Disturbances
 from rip_env.env import RotaryPendulumExtensibleEnv, episode_steps
@@ -229,11 +229,12 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._wave = np.zeros((n, 3))
         self._wave[:, 1] = 1.0
         self._last = np.zeros((4, n))
-        # Each env's generator, taken from its single env at every reset, and the addresses
-        # the kernel draws from it through (rip_env.bitgen; the list keeps the generators,
-        # hence the addresses, alive).
+        # Each env's generator, taken from its single env at every reset, and its PCG64
+        # state, which the kernel draws from (rip_env.bitgen). The array holds the current
+        # state: a generator is brought up to date (``_to_generator``) before Python draws from
+        # it, and the array takes its state back after (``_from_generator``).
         self._rngs: list[np.random.Generator | None] = [None] * n
-        self._rng = np.zeros((2, n), dtype=np.int64)
+        self._pcg = np.zeros((4, n), dtype=np.uint64)
         self._prev_done = np.zeros(n, dtype=np.bool_)
         self._needs_reset = True
         # Per-step kernel inputs: [command A, extension target m, noise draw] per env.
@@ -311,13 +312,16 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         )
         self._all_fast = bool(fast.all())
 
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        """A copy (``copy.deepcopy``, pickle) draws from its own generators: take their
-        addresses afresh (the copied ones point into the original's)."""
-        self.__dict__.update(state)
-        for k, rng in enumerate(self._rngs):
-            if rng is not None:
-                self._rng[:, k] = generator_pointers(rng)
+    def _to_generator(self, k: int) -> None:
+        """Set env k's generator to the state the kernel left in ``_pcg`` (before Python
+        draws from it)."""
+        rng = self._rngs[k]
+        if rng is not None:
+            pcg64_store(self._pcg, k, rng)
+
+    def _from_generator(self, k: int) -> None:
+        """Take env k's generator state into ``_pcg`` (after Python drew from it)."""
+        pcg64_load(cast(np.random.Generator, self._rngs[k]), self._pcg, k)
 
     def _autoreset_slow(
         self, n_reset: int, obs: NDArray[np.float32], info: NDArray[np.float64]
@@ -389,6 +393,8 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Reset env k through its single env and copy the simulator state into the batch."""
         env = self._envs[k]
+        if seed is None:
+            self._to_generator(k)  # the reset continues the generator's stream
         obs, info = env.reset(seed=seed, options=options)
         backend = cast(SimBackend, env._backend)
         st = backend.state()
@@ -403,7 +409,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._held[:, k] = st.held
         self._delay[k] = st.delay
         self._rngs[k] = st.rng
-        self._rng[:, k] = generator_pointers(st.rng)
+        self._from_generator(k)
         profile = env._profile
         m = profile.times.shape[0]
         if m > self._times.shape[1]:
@@ -506,7 +512,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         # with this step's terminations and truncations) reset in this call.
         args = (
             self._prev_done, self._inputs, self._c, self._decay, self._sc, self._x, self._ext,
-            self._current, self._steps, self._rng, self._out, self._held, self._delay,
+            self._current, self._steps, self._pcg, self._out, self._held, self._delay,
             self._times, self._values, self._n_points, self._wave, self._h, self._n_sub,
             self.control_dt, self._max_steps, self._cfg, self._last, obs, rew, term, trunc, info,
             self._resets, self._fast_reset, self._x_low, self._x_width,
@@ -555,10 +561,12 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             plan = cast(Disturbances, self._plans[k])
             if was_done:
                 continue
+            self._to_generator(k)
             offset = plan.before_step(
                 int(self._steps[k]), cast(np.random.Generator, self._rngs[k]),
                 self._c[:, k], self._x[:, k], self._ext[:, k],
             )
+            self._from_generator(k)
             if offset:
                 self._inputs[0, k] += offset
             if plan.sensors:

@@ -389,10 +389,11 @@ def test_vector_env_equals_single_envs_with_the_same_list_for_all(obs_mode: str)
 def test_vector_bad_action_with_disturbances_changes_nothing() -> None:
     vec = RotaryPendulumExtensibleVectorEnv(num_envs=2)
     vec.reset(seed=0, options={"disturbances": [{"kind": "torque_noise", "std": 1.0}]})
-    x, state = vec._x.copy(), [r.bit_generator.state for r in vec._rngs]
+    x, pcg, state = vec._x.copy(), vec._pcg.copy(), [r.bit_generator.state for r in vec._rngs]
     with pytest.raises(ValueError, match=r"actions\[1\]: expected a finite current"):
         vec.step(np.array([[0.0], [np.nan]]))
     np.testing.assert_array_equal(vec._x, x)
+    np.testing.assert_array_equal(vec._pcg, pcg)
     assert [r.bit_generator.state for r in vec._rngs] == state
 
 
