@@ -144,6 +144,7 @@ def deploy(
     th2_index = 1 if obs_mode == "sensors" else 2
     n = 0
     late = 0
+    command_late = int(P.Flag.COMMAND_LATE)  # an int: IntFlag operations are slow in the loop
     info: dict[str, Any] = {}
     link0: dict[str, int] = {}
     t_start = time.perf_counter()
@@ -167,7 +168,7 @@ def deploy(
             interval[n] = (t_now - t_prev) * 1e6
             t_prev = t_now
             n += 1
-            if info["flags"] & P.Flag.COMMAND_LATE:
+            if info["flags"] & command_late:
                 late += 1
             report.max_abs_theta2 = max(report.max_abs_theta2, abs(float(obs[th2_index])))
             if terminated or truncated:

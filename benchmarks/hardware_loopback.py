@@ -1,6 +1,6 @@
 """Hardware loop at 1 kHz against the emulator over loopback: deadline misses and round trips.
 
-``python benchmarks/hardware_loopback.py [--seconds 60] [--agent fixed-lqr] [--pty] [--realtime]
+``python benchmarks/hardware_loopback.py [--seconds 60] [--agent fixed-lqr] [--pty] [--realtime] [--pin]
 [--watchdog-ms 20] [--spin-us US] [--compare-spin] [--port URL] [--json PATH]``
 ``python benchmarks/hardware_loopback.py --oversleep`` (how the default spin margin was chosen)
 
@@ -119,18 +119,30 @@ def run_loopback(
     baseline_seconds: float = 10.0,
     watchdog_ms: float = 20.0,
     spin: float | None = None,
+    pin: bool = False,
 ) -> dict[str, Any]:
     """Run the loop and return the figures (and the full deploy report under ``report``).
 
     ``timeout``: the bridge's read timeout [s]; longer than its 50 ms default so that a stall of
     a loaded machine is measured (as misses) rather than ending the run. ``spin``: the bridge's
-    sleep-then-poll margin [s] (None: its default).
+    sleep-then-poll margin [s] (None: its default). ``pin``: the emulator on the last CPU this
+    process may use, this process (baselines and host loop) on the others
+    (``rip_env.hardware.realtime.pin_to_cpus``: a device has its own processor).
     """
     from rip_env.hardware.bridge import SPIN_DEFAULT
 
     from agents.deploy import deploy
     from rip_env.hardware.faults import emulator_process
 
+    device_cpu = None
+    if pin:
+        from rip_env.hardware.realtime import pin_to_cpus
+
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < 2:
+            raise ValueError(f"pin: expected at least 2 CPUs to keep apart, found {cpus}")
+        device_cpu = cpus[-1]
+        pin_to_cpus(set(cpus[:-1]))
     if realtime:
         from rip_env.hardware.realtime import request_realtime
 
@@ -148,11 +160,12 @@ def run_loopback(
         args = ["--pty"] if link == "pty" else ["--tcp", "0"]
         args += ["--test-commands", "--seed", "0", "--watchdog-ms", str(watchdog_ms)]
         args += ["--realtime"] if realtime else []
+        args += ["--cpu", str(device_cpu)] if device_cpu is not None else []
         with emulator_process(*args) as emu:
             r = once(emu.url)
     samples = max(1, round(r.device_s * 1e3))
     return {
-        "link": "pty" if link == "pty" else "tcp", "realtime": realtime, "agent": agent,
+        "link": "pty" if link == "pty" else "tcp", "realtime": realtime, "pinned": pin, "agent": agent,
         "watchdog_ms": watchdog_ms, "spin_us": round((SPIN_DEFAULT if spin is None else spin) * 1e6, 1),
         "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
         "seconds": round(r.wall_s, 2), "steps": r.steps, "device_samples": samples,
@@ -179,7 +192,7 @@ def format_figures(f: dict[str, Any]) -> str:
     h = f["host_command_to_telemetry_us"]
     load = f.get("load_average")
     lines = [
-        f"hardware loopback ({f['link']}, realtime={f['realtime']}, watchdog {f['watchdog_ms']} ms, agent {f['agent']}, "
+        f"hardware loopback ({f['link']}, realtime={f['realtime']}, pinned={f.get('pinned', False)}, watchdog {f['watchdog_ms']} ms, agent {f['agent']}, "
         f"host spin {f['spin_us']} µs): "
         f"{f['steps']} steps, {f['device_samples']} device samples in {f['seconds']} s; ended by {f['ended_by']}"
         + (f"; load average at the end {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f}" if load else ""),
@@ -224,6 +237,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pty", action="store_true", help="use a pty instead of TCP")
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO for the emulator and this process")
     ap.add_argument("--port", default=None, help="an emulator already running with --test-commands")
+    ap.add_argument("--pin", action="store_true",
+                    help="the emulator on its own CPU (the last), this process on the others")
     ap.add_argument("--watchdog-ms", type=float, default=20.0,
                     help="the emulator's watchdog [ms] (default 20, the firmware default; a stall of "
                          "the machine longer than this ends the run with WatchdogTrippedError)")
@@ -242,12 +257,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     spin = None if a.spin_us is None else a.spin_us * 1e-6
     f = run_loopback(a.seconds, a.agent, "pty" if a.pty else "tcp", a.realtime, a.port,
-                     baseline_seconds=a.baseline_seconds, watchdog_ms=a.watchdog_ms, spin=spin)
+                     baseline_seconds=a.baseline_seconds, watchdog_ms=a.watchdog_ms, spin=spin,
+                     pin=a.pin)
     print(format_figures(f), flush=True)
     out: Any = f
     if a.compare_spin:
         f0 = run_loopback(a.seconds, a.agent, "pty" if a.pty else "tcp", a.realtime, a.port,
-                          baseline_seconds=0.0, watchdog_ms=a.watchdog_ms, spin=0.0)
+                          baseline_seconds=0.0, watchdog_ms=a.watchdog_ms, spin=0.0, pin=a.pin)
         f0["timer_baseline"] = f["timer_baseline"]
         print("\n" + format_figures(f0), flush=True)
         out = {"spin": f, "sleep_only": f0}

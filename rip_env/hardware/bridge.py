@@ -90,6 +90,13 @@ SAMPLE_RATE_MAX = 100_000.0
 """Largest sample rate a HELLO may announce [Hz]."""
 WATCHDOG_MAX = 10.0
 """Longest watchdog timeout a HELLO may announce [s]."""
+
+# The flag masks and the mode of the per-step path as plain ints: an IntFlag operation builds
+# a new enum member in Python (about a microsecond each, several per step).
+_STOP_FLAGS = int(P.Flag.WATCHDOG | P.Flag.ESTOP)
+_RUN_FLAGS = int(P.Flag.ENABLED | P.Flag.ARM_LIMIT)
+_FAULT_FLAGS = int(P.FAULT_FLAGS)
+_ENABLE = int(P.Mode.ENABLE)
 _sched_yield = getattr(os, "sched_yield", lambda: None)  # POSIX only
 _OFFSET_RISE = 0.02
 """Fraction of a later-than-expected arrival the clock offset follows per frame (the earliest
@@ -469,8 +476,8 @@ class HardwareBackend:
                         c.dropped += ahead - 1
                     if newest is not None:
                         c.skipped += 1
-                    if trip is None and frame.flags & P.FAULT_FLAGS and not (
-                            last is not None and last.flags & P.FAULT_FLAGS):
+                    if trip is None and frame.flags & _FAULT_FLAGS and not (
+                            last is not None and last.flags & _FAULT_FLAGS):
                         trip = frame
                     c.frames += 1
                     self._last = frame
@@ -676,7 +683,7 @@ class HardwareBackend:
         self._u, self._ext = u, ext
         target = self._last.seq + self.decimation  # compared modulo 2**32
         skipped0 = self.counters.skipped
-        sent = self._send(u, ext, P.Mode.ENABLE)
+        sent = self._send(u, ext, _ENABLE)
         cmd = self._cmd_seq
         rtt = None
         deadline = sent + self.timeout + (self.decimation - 1) / h.sample_rate
@@ -688,7 +695,7 @@ class HardwareBackend:
             if t.response_us != 0xFFFF:
                 self.response_us.append(t.response_us)
             fl = t.flags
-            if fl & (P.Flag.WATCHDOG | P.Flag.ESTOP) or not fl & (P.Flag.ENABLED | P.Flag.ARM_LIMIT):
+            if fl & _STOP_FLAGS or not fl & _RUN_FLAGS:
                 self._enabled = False
                 self.counters.safety_faults += 1
                 self._fault_frame = t
@@ -701,7 +708,7 @@ class HardwareBackend:
             if P.seq_diff(t.seq, target) >= 0:
                 break
             # Decimated control: hold the setpoint, and keep the watchdog fed, between our samples.
-            self._send(u, ext, P.Mode.ENABLE)
+            self._send(u, ext, _ENABLE)
         self._log("step", t, rtt, self.counters.skipped - skipped0)
         return self._measurement(t)
 

@@ -54,7 +54,7 @@ from rip_env.backends.sim import SimBackend
 from rip_env.errors import InvalidOptionError, InvalidParameterError
 from rip_env.hardware import protocol as P
 from rip_env.hardware.framing import DELIMITER, StreamDecoder, encode_frame
-from rip_env.hardware.realtime import request_realtime
+from rip_env.hardware.realtime import pin_to_cpus, request_realtime
 from rip_env.params import PlantParams, SensorParams
 
 READY = "RIP-EMULATOR READY"
@@ -644,6 +644,9 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
                     help="TESTS ONLY: announce another protocol version")
     ap.add_argument("--realtime", action="store_true",
                     help="run under SCHED_FIFO (needs root or CAP_SYS_NICE; see rip_env.hardware.realtime)")
+    ap.add_argument("--cpu", type=int, default=None, metavar="N",
+                    help="run on CPU N only (a device has its own processor: see "
+                         "rip_env.hardware.realtime.pin_to_cpus)")
     ap.add_argument("--lockstep", action="store_true",
                     help="TESTS ONLY: run the next sample as soon as the host answers the last one "
                          "(no late commands on a loaded machine); a host silent for the watchdog "
@@ -697,6 +700,8 @@ def main(argv: list[str] | None = None) -> int:
             sample_rate=a.rate, watchdog_timeout=a.watchdog_ms * 1e-3, test_commands=a.test_commands,
             protocol_version=version, seed=a.seed,
         )
+        if a.cpu is not None:
+            pin_to_cpus({a.cpu})
     except InvalidOptionError as e:
         ap.error(str(e))  # usage and the message on stderr, exit status 2
     decoder = None
