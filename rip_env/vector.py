@@ -10,8 +10,9 @@ How: a reset called by the user goes through a private single env per slot
 (``RotaryPendulumExtensibleEnv``), so options, randomization, seeding and the generator's
 draws are the single env's own code; the slot's simulator state is then copied into batch
 arrays (layout in ``rip_env.core``). Every step is one call of ``rip_env.core.batch_step``.
-Each env's own generator draws, from within the kernel (``rip_env.bitgen``), what the single
-env would draw, in the same order: one uniform per step for the sensor noise, and at an
+Each env's own generator draws, from within the kernel, what the single env would draw, in
+the same order (its PCG64 state is a column of one array that the kernel steps itself, handed
+back to the Generator around every draw from Python: ``rip_env.bitgen``): one uniform per step for the sensor noise, and at an
 autoreset (no options) of an env done at the previous step the initial state's four uniforms
 and the first measurement's noise; the default episodes (plant, sensor, task and profile
 rows cached at construction) give the first measurements, observations and info rows. Only
