@@ -120,6 +120,7 @@ def run_loopback(
     watchdog_ms: float = 20.0,
     spin: float | None = None,
     pin: bool = False,
+    _device_cpu: int | None = None,
 ) -> dict[str, Any]:
     """Run the loop and return the figures (and the full deploy report under ``report``).
 
@@ -143,6 +144,12 @@ def run_loopback(
             raise ValueError(f"pin: expected at least 2 CPUs to keep apart, found {cpus}")
         device_cpu = cpus[-1]
         pin_to_cpus(set(cpus[:-1]))
+        try:
+            return run_loopback(seconds, agent, link, realtime, port, timeout, baseline_seconds,
+                                watchdog_ms, spin, pin=False, _device_cpu=device_cpu)
+        finally:
+            os.sched_setaffinity(0, set(cpus))  # this process's CPUs as before
+    device_cpu = _device_cpu
     if realtime:
         from rip_env.hardware.realtime import request_realtime
 
@@ -165,7 +172,7 @@ def run_loopback(
             r = once(emu.url)
     samples = max(1, round(r.device_s * 1e3))
     return {
-        "link": "pty" if link == "pty" else "tcp", "realtime": realtime, "pinned": pin, "agent": agent,
+        "link": "pty" if link == "pty" else "tcp", "realtime": realtime, "pinned": device_cpu is not None, "agent": agent,
         "watchdog_ms": watchdog_ms, "spin_us": round((SPIN_DEFAULT if spin is None else spin) * 1e6, 1),
         "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
         "seconds": round(r.wall_s, 2), "steps": r.steps, "device_samples": samples,

@@ -39,3 +39,16 @@ def test_emulator_with_a_cpu_it_cannot_have_exits_with_the_reason() -> None:
     )
     assert p.returncode == 2
     assert f"cpu affinity: expected CPUs in 0..{n - 1}, found [{n}]" in p.stderr
+
+
+def test_loopback_benchmark_pins_the_emulator_apart_and_gives_the_cpus_back(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # A short run of benchmarks/hardware_loopback.py --pin: it reports pinned figures (whatever
+    # the timing on a loaded machine) and leaves this process on the CPUs it had.
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs 2 CPUs")
+    from benchmarks.hardware_loopback import run_loopback
+
+    before = os.sched_getaffinity(0)
+    f = run_loopback(seconds=0.5, baseline_seconds=0.1, watchdog_ms=200.0, pin=True)
+    assert os.sched_getaffinity(0) == before
+    assert f["pinned"] is True and f["device_samples"] > 0 and f["timer_baseline"]
