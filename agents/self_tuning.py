@@ -132,9 +132,9 @@ and still be taken as the nearest end by ``enter_balance``."""
     S_TH1S, S_TH1H, S_TH2S, S_TH2H, S_ESTIMATE, S_HANGING, S_REF2, S_KP, S_KD, S_MU,
     S_LAMINF, S_TRACEMAX, S_GATE_EVERY, S_GATE_TOL, S_EWMA,
     S_INIT, S_TH1_PREV, S_SGN, S_U_PREV, S_ERR2, S_Y2, S_EXC, S_UFB, S_RLS_OK, S_HOLD,
-    S_PRODUCTS, S_STEP, S_DELAY, S_SEG, S_STOPPED,
-) = range(39)
-N_SC = 39
+    S_PRODUCTS, S_STEP, S_DELAY, S_SEG, S_STOPPED, S_SIGNH,
+) = range(40)
+N_SC = 40
 
 # ---- channels of the regressor filter bank
 C_TH1, C_DTH1, C_DDTH1, C_TH2, C_DTH2, C_DDTH2, C_I, C_SGN = range(8)
@@ -146,6 +146,11 @@ C_F_DTH1, C_F_DDTH1, C_F_DTH2, C_F_DDTH2 = range(11, 15)
 C_P12, C_P13, C_P22, C_P23, C_PS, C_PSGN = range(15, 21)
 N_LINEAR = 15
 N_CH = 21
+# delay line of the "products" regressor: the linear outputs (C_TH1..C_DDTH2P), θ2, and for the
+# centred Coulomb sign also the fast derivatives and θ1
+DL_FAST = C_F_DTH1 + 1
+DL_TH1 = DL_FAST + 4
+DL_WIDTH = DL_TH1 + 1
 REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0, 2, 1, 2, 1, 2, 1, 2, 0, 0, 0, 0, 0, 0)
 PENDULUM_ROW_CHANNELS = (C_DDTH1P, C_DTH2P, C_DDTH2P, C_P22, C_P23, C_PS)
 """Channels filtered with the pendulum row's time constant τp instead of τf."""
@@ -217,10 +222,15 @@ def build_regressor(
 @numba.njit(cache=True, nogil=True)
 def _product_inputs(x: NDArray[np.float64], y: NDArray[np.float64], dev2: float) -> None:
     """Inputs of the product channels at this sample, from the fast derivative outputs."""
+    _products(x, y[C_F_DTH1], y[C_F_DDTH1], y[C_F_DTH2], y[C_F_DDTH2], dev2)
+
+
+@numba.njit(cache=True, nogil=True)
+def _products(x: NDArray[np.float64], w1: float, b1: float, w2: float, b2: float, dev2: float) -> None:
+    """Inputs of the product channels from the fast θ̇1, θ̈1, θ̇2, θ̈2 (w1, b1, w2, b2) and θ2
+    (``dev2``) of one instant; sgn θ̇1 from w1 (the last sign kept at 0)."""
     s = math.sin(dev2)
     c = math.cos(dev2)
-    w1, b1 = y[C_F_DTH1], y[C_F_DDTH1]
-    w2, b2 = y[C_F_DTH2], y[C_F_DDTH2]
     x[C_P12] = s * s * b1 + 2.0 * s * c * w1 * w2
     x[C_P13] = s * w2 * w2 + (1.0 - c) * b2
     x[C_P22] = s * c * w1 * w1
@@ -251,8 +261,9 @@ def _entry_points(stamp: str) -> Any:
     ) -> float:
         """One control sample of the self-tuning agent (module docstring); returns u [A].
 
-        ``io`` (2, N_CH): filter inputs and outputs; ``dline`` (D + 1, 9): delay line of the
-        linear channels and θ2 for the "products" regressor; ``od``, ``ox``, ``switch`` [rad]:
+        ``io`` (2, N_CH): filter inputs and outputs; ``dline`` (D + 1, 12), or (2h + 1,
+        DL_WIDTH) with the centred Coulomb sign: delay line of the linear channels and θ2 (and
+        the fast derivatives and θ1) for the "products" regressor; ``od``, ``ox``, ``switch`` [rad]:
         the observer's design and state and its band (``agents.observer.switched_step``;
         ``switch`` = 0: the G1 filters). Arrays are those of ``SelfTuningLQR``.
         """
@@ -354,8 +365,28 @@ def _entry_points(stamp: str) -> Any:
             for k in range(C_F_DTH1):
                 dline[row, k] = yf[k]
             dline[row, C_F_DTH1] = dev2
-            old = (step + 1) % nd
-            _product_inputs(x, yf, dline[old, C_F_DTH1])
+            h = int(sc[S_SIGNH])
+            if h == 0:
+                old = (step + 1) % nd
+                _product_inputs(x, yf, dline[old, C_F_DTH1])
+            else:
+                # centred Coulomb sign (``coulomb_sign="centred"``): everything describes the
+                # instant k − h; sgn θ̇1 there is the sign of θ1(k) − θ1(k − 2h) (0 if equal)
+                if step == 0:
+                    for r in range(nd):
+                        for k in range(4):
+                            dline[r, DL_FAST + k] = yf[C_F_DTH1 + k]
+                        dline[r, DL_TH1] = th1
+                for k in range(4):
+                    dline[row, DL_FAST + k] = yf[C_F_DTH1 + k]
+                dline[row, DL_TH1] = th1
+                old = (step + nd - h) % nd
+                # the fast derivatives of h − D samples ago describe the instant k − h
+                fast = (step + nd - h + int(sc[S_DELAY])) % nd
+                _products(x, dline[fast, DL_FAST], dline[fast, DL_FAST + 1], dline[fast, DL_FAST + 2],
+                          dline[fast, DL_FAST + 3], dline[old, C_F_DTH1])
+                dd = th1 - dline[(step + nd - 2 * h) % nd, DL_TH1]
+                x[C_PSGN] = 1.0 if dd > 0.0 else (-1.0 if dd < 0.0 else 0.0)
             df2t_step(fb, x, yf, N_LINEAR, N_CH)
             for k in range(C_F_DTH1):
                 yf[k] = dline[old, k]
@@ -459,7 +490,13 @@ class SelfTuningLQR(PerEnvAgent):
         self.fb = self._fb_upright.copy()
         self.io = np.zeros((2, N_CH))
         self.delay = max(1, int(round(3.0 * cfg.tau_s / self.control_dt)))
-        self.dline = np.zeros((self.delay + 1, C_F_DTH1 + 1))
+        # the centred Coulomb sign delays the regressor by h samples and looks 2h back (DL_* layout)
+        self._sign_h = (
+            max(self.delay + 1, int(round(cfg.coulomb_half_width / self.control_dt)))
+            if cfg.coulomb_sign == "centred" else 0
+        )
+        self.dline = (np.zeros((2 * self._sign_h + 1, DL_WIDTH)) if self._sign_h
+                      else np.zeros((self.delay + 1, C_F_DTH1 + 1)))
         self.phi = np.zeros((6, 2))
         self.yv = np.zeros(2)
         self.sc = np.zeros(N_SC)
@@ -509,6 +546,8 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_GATE_EVERY], sc[S_GATE_TOL] = self.gate.every, self.gate.tol
         sc[S_EWMA] = self.dt / 1.0
         sc[S_PRODUCTS] = 1.0 if c.regressor == "products" else 0.0
+        sc[S_SIGNH] = self._sign_h
+        sc[S_DELAY] = self.delay
 
     def _reset_one(self) -> None:
         c = self.config

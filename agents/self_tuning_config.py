@@ -28,6 +28,7 @@ HOLDS = ("model", "first-window")
 REGRESSORS = ("paper", "products")
 DESIGNS = ("continuous", "sampled")
 CANDIDATES = ("rls", "window-ls")
+COULOMB_SIGNS = ("fast", "centred")
 NAN_POLICIES = ("raise", "hold")
 
 
@@ -74,6 +75,16 @@ class SelfTuningConfig:
     """``"products"`` or ``"paper"`` (``agents.self_tuning.build_regressor``)."""
     tau_s: float = 1e-3
     """Time constant of the fast derivative filters inside the product terms [s]."""
+    coulomb_sign: str = "fast"
+    """How the "products" regressor's Coulomb column takes sgn θ̇1. ``"fast"``: the sign of the
+    fast (τs) velocity, the last non-zero sign held while the encoder does not move (it lags at
+    every velocity reversal until the arm has moved back by one count). ``"centred"``: the sign
+    of θ1(t + h) − θ1(t − h) with h = ``coulomb_half_width`` (0 where equal), for which the whole
+    regressor is delayed by h (the RLS and the credibility statistics see the instant k − h);
+    at a reversal it changes sign within about one count's worth of the arm's travel (docs/
+    agents.md, "σ̂2, σ̂3 on the upright start"). Only with ``regressor="products"``."""
+    coulomb_half_width: float = 0.01
+    """h of ``coulomb_sign="centred"`` [s] (rounded to samples, at least 3τs/T + 1)."""
     excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
     """Excitation of the upright windows."""
     hanging_excitation: ExcitationConfig = field(default_factory=_hanging_excitation)
@@ -153,6 +164,12 @@ class SelfTuningConfig:
         v.choice("regressor", self.regressor, REGRESSORS)
         v.choice("design", self.design, DESIGNS)
         v.choice("candidate", self.candidate, CANDIDATES)
+        v.choice("coulomb_sign", self.coulomb_sign, COULOMB_SIGNS)
+        if self.coulomb_sign == "centred" and self.regressor != "products":
+            raise InvalidOptionError(
+                f"coulomb_sign: expected 'fast' with regressor={self.regressor!r} (the centred sign is "
+                f"a channel of the 'products' regressor), found {self.coulomb_sign!r}"
+            )
         v.choice("nan_policy", self.nan_policy, NAN_POLICIES)
         v.choice("estimator", self.estimator, ESTIMATORS)
         try:
@@ -168,7 +185,7 @@ class SelfTuningConfig:
             )
         object.__setattr__(self, "fixed", tuple(sorted(fixed)))
         for name in ("tau_f", "tau_v", "tau_s", "p0", "min_estimate_time", "max_estimate_time",
-                     "extension_threshold", "excite_speed_max", "emergency_theta2", "quiet_theta2", "settle_band",
+                     "extension_threshold", "excite_speed_max", "coulomb_half_width", "emergency_theta2", "quiet_theta2", "settle_band",
                      "settle_time", "settle_max"):
             v.positive(name, getattr(self, name))
         for name in ("emergency_min_time", "error_min_power", "nominal_extension"):

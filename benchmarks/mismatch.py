@@ -51,6 +51,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "tau60": {"tau_f": 0.06},
     "pendulum-row-tau-f": {"pendulum_tau_f": None, "candidate": "rls"},
     "rls-candidate": {"candidate": "rls"},
+    "centred-sign": {"coulomb_sign": "centred"},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
 what ``make_agent("self-tuning")`` builds; ``nominal-fixed`` holds σ1, σ6 at the nominal values
@@ -61,7 +62,9 @@ slower regressor filter (τf = 0.045 s, the paper's section 6 value, and 0.06 s)
 ``pendulum-row-tau-f`` is the agent before the identification changes of issue 11's upright
 target: the pendulum row filtered with τf like the arm row (no ``pendulum_tau_f``) and the RLS
 σ̂ as the window's candidate; ``rls-candidate`` is today's default with the RLS σ̂ as the
-candidate instead of the window's least-squares fit."""
+candidate instead of the window's least-squares fit; ``centred-sign`` is the default with the
+Coulomb column's sgn θ̇1 from the centred difference θ1(t + h) − θ1(t − h), h = 10 ms
+(``coulomb_sign="centred"``)."""
 
 TOL = 0.05
 """Relative tolerance of the σ̂ and gain figures."""
