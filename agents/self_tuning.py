@@ -22,6 +22,9 @@ Per sample (one compiled kernel, ``st_step``):
    products of τf-filtered signals (``build_regressor``); the pendulum row of Φ (output 0)
    has a filter of its own, τp = ``pendulum_tau_f`` (default 0.06 s; ``regressor_taus``): the
    encoder-quantization noise of its θ̈2 column otherwise shrinks σ̂2, σ̂3, σ̂5 together;
+   opt-in, ``coulomb_sign="centred"``: sgn θ̇1 of the Coulomb column from θ1(t + h) − θ1(t − h)
+   (the held fast-velocity sign lags at every reversal of the arm by up to one count's travel),
+   the whole regressor then delayed by h (``coulomb_half_width``, 10 ms);
 4. regressor Φ of (5) (or (21) in the hanging position) and y = [i_a, 0];
 5. RLS (16)-(19) (``agents.rls``) when estimating, and the eigenvalue gate (``agents.gate``).
 
@@ -40,8 +43,8 @@ Phases (``phase``):
   the excitation waits, and an open window pauses).
 - ``"estimate"``: excitation on, RLS on (P reset to p0·I, λ to λ0, σ̂ kept as the prior), gate
   on. When the gate has converged (after at least ``min_estimate_time``), the window's
-  candidate (``candidate``: by default the least-squares fit on its recent samples, else the
-  RLS σ̂) must be credible on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
+  candidate (``candidate``: by default the least-squares fit on its recent samples; the RLS
+  σ̂; or the two-stage fit on the same samples, ``two_stage_fit``) must be credible on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
   the model in use on the recent samples, the two half-window fits agree, and the new gain
   keeps a stability margin on σ̂ and on both half fits). Then F is replaced and the excitation
   fades out → ``"balance"``. If the halves do not agree yet the window goes on; any other
@@ -144,14 +147,17 @@ C_DDTH1P, C_DTH2P, C_DDTH2P = range(8, 11)
 C_F_DTH1, C_F_DDTH1, C_F_DTH2, C_F_DDTH2 = range(11, 15)
 # G0-filtered product terms: P12, P13 (τf, arm row), P22, P23, sin θ2 (τp, pendulum row), sgn θ̇1 (τf)
 C_P12, C_P13, C_P22, C_P23, C_PS, C_PSGN = range(15, 21)
+# P22, P23, sin θ2 once more at τf: the pendulum's equation in the arm row's filter, for the
+# two-stage candidate (``candidate="two-stage"``, ``two_stage_fit``)
+C_P22F, C_P23F, C_PSF = range(21, 24)
 N_LINEAR = 15
-N_CH = 21
+N_CH = 24
 # delay line of the "products" regressor: the linear outputs (C_TH1..C_DDTH2P), θ2, and for the
 # centred Coulomb sign also the fast derivatives and θ1
 DL_FAST = C_F_DTH1 + 1
 DL_TH1 = DL_FAST + 4
 DL_WIDTH = DL_TH1 + 1
-REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0, 2, 1, 2, 1, 2, 1, 2, 0, 0, 0, 0, 0, 0)
+REG_KINDS = (0, 1, 2, 0, 1, 2, 0, 0, 2, 1, 2, 1, 2, 1, 2, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 PENDULUM_ROW_CHANNELS = (C_DDTH1P, C_DTH2P, C_DDTH2P, C_P22, C_P23, C_PS)
 """Channels filtered with the pendulum row's time constant τp instead of τf."""
 
@@ -236,11 +242,106 @@ def _products(x: NDArray[np.float64], w1: float, b1: float, w2: float, b2: float
     x[C_P22] = s * c * w1 * w1
     x[C_P23] = (1.0 - c) * b1
     x[C_PS] = s
+    x[C_P22F] = x[C_P22]
+    x[C_P23F] = x[C_P23]
+    x[C_PSF] = s
     # sgn θ̇1 from the fast velocity (same lag as the products); the last sign is kept at 0
     if w1 > 0.0:
         x[C_PSGN] = 1.0
     elif w1 < 0.0:
         x[C_PSGN] = -1.0
+
+
+N_TS_ARM, N_TS_PEND = 9, 3
+N_TS = N_TS_ARM * N_TS_ARM + N_TS_PEND * N_TS_PEND
+"""Columns of the two-stage statistics after the ``N_STAT`` credibility ones: the Gram matrices
+of the arm row's base signals (9) and of the pendulum row's (3), ``_accumulate_two_stage``."""
+
+
+@numba.njit(cache=True, nogil=True)
+def _accumulate_two_stage(stats: NDArray[np.float64], row: int, yf: NDArray[np.float64],
+                          phi: NDArray[np.float64]) -> None:
+    """Add one sample's Gram matrices of the two-stage fit (``two_stage_fit``) to ``stats[row]``.
+
+    Arm row, τf: a = [G2θ1, P23, sin θ2, G1θ2, P12, P13 − P22, G1θ1, sgn θ̇1, i] (P22, P23, sin θ2
+    of the τf channels); pendulum row, τp: p = [G2θ2 − P22, l1/2 (G2θ1 − P23) + g sin θ2, −G1θ2]
+    (from Φ's second column; upper triangle only).
+    """
+    o = N_STAT
+    a0, a1, a2 = yf[C_DDTH1], yf[C_P23F], yf[C_PSF]
+    a3, a4, a5 = yf[C_DTH2], phi[1, 0], yf[C_P13] - yf[C_P22F]
+    a6, a7, a8 = yf[C_DTH1], phi[5, 0], yf[C_I]
+    a = (a0, a1, a2, a3, a4, a5, a6, a7, a8)
+    for i in range(N_TS_ARM):
+        ai = a[i]
+        for j in range(i, N_TS_ARM):
+            stats[row, o + i * N_TS_ARM + j] += ai * a[j]
+    p = (phi[1, 1], -phi[2, 1], -phi[4, 1])
+    o += N_TS_ARM * N_TS_ARM
+    for i in range(N_TS_PEND):
+        for j in range(i, N_TS_PEND):
+            stats[row, o + i * N_TS_PEND + j] += p[i] * p[j]
+
+
+def _symmetric(upper: NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    m = upper.reshape(n, n)
+    return np.triu(m) + np.triu(m, 1).T
+
+
+def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: NDArray[np.int64],
+                  l1: float, g: float) -> NDArray[np.float64] | None:
+    """σ (6,) from the two-stage statistics summed in ``total`` (a sum of rows of ``stats``), or None.
+
+    Stage 1, the pendulum's equation with its acceleration as the output:
+    G2θ2 − P22 = r·[l1/2 (G2θ1 − P23) + g sin θ2] − q·G1θ2 with r = σ3/σ2, q = σ5/σ2, by least
+    squares. The encoder-quantization noise of G2θ2 is then in the output, where it biases
+    nothing; in the joint fit it sits in σ2's column and shrinks σ2, σ3, σ5 together.
+    Stage 2, the arm's equation with θ̈2 replaced from the pendulum's (the arm row then carries no
+    G2θ2 either), linear in σ1, σ3, σ4, σ6 given r, q:
+    i = σ1 G2θ1 + σ3·[P12/r + l1/2 (P13 − P22) − r l1²/4 (G2θ1 − P23) − r l1 g/2 sin θ2
+    + q l1/2 G1θ2] + σ4 G1θ1 + σ6 sgn θ̇1 (all at τf); then σ2 = σ3/r, σ5 = q σ3/r. Entries not
+    in ``free`` keep ``sig``'s values; σ2, σ3, σ5 must be free (else None).
+    """
+    fs = set(int(i) for i in free)
+    if not {1, 2, 4} <= fs:
+        return None
+    ga = _symmetric(total[N_STAT:N_STAT + N_TS_ARM * N_TS_ARM], N_TS_ARM)
+    gp = _symmetric(total[N_STAT + N_TS_ARM * N_TS_ARM:N_STAT + N_TS], N_TS_PEND)
+    try:
+        r, q = np.linalg.solve(gp[1:, 1:], gp[1:, 0])
+    except np.linalg.LinAlgError:
+        return None
+    if not (math.isfinite(r) and math.isfinite(q)) or r <= 0.0:
+        return None
+    # stage 2's columns (σ1, σ3, σ4, σ6, then the output i) as combinations of the base signals
+    c = np.zeros((N_TS_ARM, 5))
+    c[0, 0] = 1.0
+    c[0, 1] = -r * l1 * l1 / 4.0
+    c[1, 1] = r * l1 * l1 / 4.0
+    c[2, 1] = -r * l1 * g / 2.0
+    c[3, 1] = q * l1 / 2.0
+    c[4, 1] = 1.0 / r
+    c[5, 1] = l1 / 2.0
+    c[6, 2] = 1.0
+    c[7, 3] = 1.0
+    c[8, 4] = 1.0
+    m = c.T @ ga @ c
+    idx = (0, 2, 3, 5)
+    unk = [j for j, i in enumerate(idx) if i in fs]
+    known = [j for j, i in enumerate(idx) if i not in fs]
+    rhs = m[unk, 4].copy()
+    if known:
+        rhs -= m[np.ix_(unk, known)] @ np.array([float(sig[idx[j]]) for j in known])
+    try:
+        sol = np.linalg.solve(m[np.ix_(unk, unk)], rhs)
+    except np.linalg.LinAlgError:
+        return None
+    out = np.asarray(sig, dtype=np.float64).copy()
+    for j, v in zip(unk, sol):
+        out[idx[j]] = v
+    out[1] = out[2] / r
+    out[4] = q * out[2] / r
+    return out if np.all(np.isfinite(out)) else None
 
 
 def _entry_points(stamp: str) -> Any:
@@ -332,6 +433,7 @@ def _entry_points(stamp: str) -> Any:
             for k in range(C_P12, N_CH):
                 x[k] = 0.0
             x[C_PS] = math.sin(dev2)
+            x[C_PSF] = x[C_PS]
             df2t_steady(fb, x, 0, N_CH)
         x[C_TH1] = th1
         x[C_DTH1] = th1
@@ -402,6 +504,8 @@ def _entry_points(stamp: str) -> Any:
             gate_update(theta, sc[S_L1], sc[S_G], int(sc[S_GATE_EVERY]), sc[S_GATE_TOL], gbuf, gst, gnow)
             if status == 0:
                 accumulate(stats, int(sc[S_SEG]), phi, yv)
+                if stats.shape[1] > N_STAT and products and not hanging:
+                    _accumulate_two_stage(stats, int(sc[S_SEG]), yf, phi)
         else:
             # prediction error of the current model, for the re-tuning trigger
             for j in range(2):
@@ -500,7 +604,9 @@ class SelfTuningLQR(PerEnvAgent):
         self.phi = np.zeros((6, 2))
         self.yv = np.zeros(2)
         self.sc = np.zeros(N_SC)
-        self.stats = np.zeros((cfg.credibility.n_segments, N_STAT))
+        # the two-stage candidate's statistics go into the same rows, after the credibility ones
+        n_stat = N_STAT + (N_TS if cfg.candidate == "two-stage" else 0)
+        self.stats = np.zeros((cfg.credibility.n_segments, n_stat))
         self.nominal_gain = design_gain(self.sigma_nominal, self.l1, self.g, design=cfg.design, dt=self.control_dt)
         self.gain = self.nominal_gain.copy()
         self._f = np.zeros((1, 4))
@@ -1089,8 +1195,12 @@ class SelfTuningLQR(PerEnvAgent):
         does the hanging identification: with the upright settings there, its worst σ̂4, σ̂6
         errors on 20 held-out commissioning plants grew from 11 %, 3 % to 91 %, 41 %."""
         s = self.rls.theta.copy()
-        if self.config.candidate != "window-ls" or emergency or self._hanging:
+        if self.config.candidate == "rls" or emergency or self._hanging:
             return s
+        if self.config.candidate == "two-stage" and len(order) >= 2:
+            fit = two_stage_fit(self.stats[order].sum(axis=0), s, self.rls.free, self.l1, self.g)
+            if fit is not None:
+                return fit
         fit = window_fit(self.stats, order, s, self.rls.free)
         return s if fit is None else fit
 

@@ -27,7 +27,7 @@ TASKS = ("balance", "hanging")
 HOLDS = ("model", "first-window")
 REGRESSORS = ("paper", "products")
 DESIGNS = ("continuous", "sampled")
-CANDIDATES = ("rls", "window-ls")
+CANDIDATES = ("rls", "window-ls", "two-stage")
 COULOMB_SIGNS = ("fast", "centred")
 NAN_POLICIES = ("raise", "hold")
 
@@ -93,7 +93,10 @@ class SelfTuningConfig:
     """The model a converged window proposes: ``"window-ls"`` (least squares on the window's
     recent samples, from the credibility statistics; ``agents.self_tuning.SelfTuningLQR.
     _candidate``) or ``"rls"`` (the RLS σ̂ (16)-(19) as it stands, mostly the window's last
-    second). An emergency redesign always takes the RLS σ̂."""
+    second), or ``"two-stage"`` (the window's recent samples in two stages: the pendulum's
+    equation with its acceleration as the output for σ3/σ2 and σ5/σ2, then the arm's equation with
+    θ̈2 eliminated for the scale; ``agents.self_tuning.two_stage_fit``; with the "products"
+    regressor, else as "window-ls"). An emergency redesign always takes the RLS σ̂."""
     p0: float = 1e2
     """Initial RLS covariance p0·I at each window."""
     lambda0: float = 0.98

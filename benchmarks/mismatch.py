@@ -52,6 +52,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "pendulum-row-tau-f": {"pendulum_tau_f": None, "candidate": "rls"},
     "rls-candidate": {"candidate": "rls"},
     "centred-sign": {"coulomb_sign": "centred"},
+    "centred-sign-5ms": {"coulomb_sign": "centred", "coulomb_half_width": 0.005},
+    "centred-sign-20ms": {"coulomb_sign": "centred", "coulomb_half_width": 0.02},
+    "two-stage": {"coulomb_sign": "centred", "candidate": "two-stage"},
+    "two-stage-fast-sign": {"candidate": "two-stage"},
+    "two-stage-4s": {"coulomb_sign": "centred", "candidate": "two-stage", "min_estimate_time": 4.0,
+                     "recent_time": 4.0},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
 what ``make_agent("self-tuning")`` builds; ``nominal-fixed`` holds σ1, σ6 at the nominal values
@@ -64,7 +70,11 @@ target: the pendulum row filtered with τf like the arm row (no ``pendulum_tau_f
 σ̂ as the window's candidate; ``rls-candidate`` is today's default with the RLS σ̂ as the
 candidate instead of the window's least-squares fit; ``centred-sign`` is the default with the
 Coulomb column's sgn θ̇1 from the centred difference θ1(t + h) − θ1(t − h), h = 10 ms
-(``coulomb_sign="centred"``)."""
+(``coulomb_sign="centred"``), ``-5ms`` and ``-20ms`` with h = 5 and 20 ms; ``two-stage`` is
+``centred-sign`` with the two-stage candidate (``candidate="two-stage"``: σ3/σ2, σ5/σ2 from the
+pendulum's equation with θ̈2 as the output, then the scale from the arm's equation with θ̈2
+eliminated), ``two-stage-fast-sign`` the same candidate with the default sign, ``two-stage-4s`` ``two-stage``
+with windows of at least 4 s and the candidate and checks on their last 4 s (2 s by default)."""
 
 TOL = 0.05
 """Relative tolerance of the σ̂ and gain figures."""

@@ -76,3 +76,56 @@ def test_coulomb_sign_is_validated() -> None:
         SelfTuningLQR(coulomb_sign="centred", regressor="paper")
     with pytest.raises(InvalidOptionError, match="coulomb_half_width"):
         SelfTuningConfig(coulomb_half_width=0.0)
+
+
+def test_two_stage_fit_is_unbiased_by_noise_in_the_pendulum_acceleration() -> None:
+    """Synthetic regressor signals that satisfy both equations exactly, then noise on G2θ2 (the
+    quantized pendulum angle's acceleration): the joint least squares shrinks σ2, σ3 together,
+    the two-stage fit (σ3/σ2, σ5/σ2 with G2θ2 as the output, the scale from the arm's equation
+    with θ̈2 eliminated) recovers the truth."""
+    from agents.credibility import N_STAT, accumulate, window_fit
+    from agents.self_tuning import (
+        C_DDTH1, C_DTH1, C_DTH2, C_I, C_P13, C_P22F, C_P23F, C_PSF, N_CH, N_TS,
+        _accumulate_two_stage, two_stage_fit,
+    )
+
+    l1, g = 0.435, 9.81
+    truth = np.array([0.12, 0.06, 0.15, 0.04, 0.01, 0.09])
+    r, q = truth[2] / truth[1], truth[4] / truth[1]
+    rng = np.random.default_rng(3)
+    n = 20000
+    ddth1, ps, dth2 = rng.normal(0, 5, n), rng.normal(0, 0.03, n), rng.normal(0, 1.0, n)
+    p12, p13, p22, p23 = (rng.normal(0, 0.05, n) for _ in range(4))
+    dth1, sgn = rng.normal(0, 1, n), np.sign(rng.normal(size=n))
+    ddth2 = p22 + r * (l1 / 2 * (ddth1 - p23) + g * ps) - q * dth2  # the pendulum's equation
+    i = (truth[0] * ddth1 + truth[1] * p12 + truth[2] * l1 / 2 * (p13 - ddth2) + truth[3] * dth1
+         + truth[5] * sgn)  # the arm's
+    noisy = ddth2 + rng.normal(0, 0.6 * np.std(ddth2), n)
+    stats = np.zeros((2, N_STAT + N_TS))
+    yf, phi, y = np.zeros(N_CH), np.zeros((6, 2)), np.zeros(2)
+    for k in range(n):
+        yf[C_DDTH1], yf[C_P23F], yf[C_PSF], yf[C_DTH2] = ddth1[k], p23[k], ps[k], dth2[k]
+        yf[C_P13], yf[C_P22F], yf[C_DTH1], yf[C_I] = p13[k], p22[k], dth1[k], i[k]
+        phi[:] = 0.0
+        phi[0, 0], phi[1, 0], phi[2, 0] = ddth1[k], p12[k], l1 * (p13[k] - noisy[k]) / 2
+        phi[3, 0], phi[5, 0] = dth1[k], sgn[k]
+        phi[1, 1], phi[2, 1], phi[4, 1] = noisy[k] - p22[k], -l1 * (ddth1[k] - p23[k]) / 2 - g * ps[k], dth2[k]
+        y[0] = i[k]
+        row = k % 2
+        accumulate(stats, row, phi, y)
+        _accumulate_two_stage(stats, row, yf, phi)
+    prior = truth * 1.3
+    for free in (np.arange(6), np.array([1, 2, 3, 4])):
+        held = prior.copy()
+        held[[i for i in range(6) if i not in free]] = truth[[i for i in range(6) if i not in free]]
+        joint = window_fit(stats, [0, 1], held, free)
+        two = two_stage_fit(stats.sum(axis=0), held, free, l1, g)
+        assert two is not None and joint is not None
+        keep = [0, 1, 2, 3, 5]
+        np.testing.assert_allclose(two[keep], truth[keep], rtol=0.01)
+        assert abs(two[4] / truth[4] - 1) < 0.25  # σ5's column is weak: its standard error is ≈ 7 %
+        assert joint[2] < 0.95 * truth[2] and joint[1] < 0.95 * truth[1], joint / truth  # shrunk
+    # σ2, σ3 or σ5 held: not a two-stage problem (the agent falls back to the window's least squares)
+    assert two_stage_fit(stats.sum(axis=0), truth, np.array([0, 2, 3, 4, 5]), l1, g) is None
+    with pytest.raises(InvalidOptionError, match=r"candidate: expected one of \['rls', 'window-ls', 'two-stage'\]"):
+        SelfTuningConfig(candidate="iv")

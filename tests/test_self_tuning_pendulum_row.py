@@ -147,7 +147,7 @@ def test_window_fit_is_least_squares_on_the_chosen_segments() -> None:
     ref[free] = np.linalg.lstsq(a[:, free], b - a[:, [0, 5]] @ held[[0, 5]], rcond=None)[0]
     np.testing.assert_allclose(window_fit(stats, order, held, free), ref, rtol=1e-6)
     assert window_fit(stats, [2], held, free) is None  # one segment is no window
-    with pytest.raises(InvalidOptionError, match=r"candidate: expected one of \['rls', 'window-ls'\]"):
+    with pytest.raises(InvalidOptionError, match=r"candidate: expected one of \['rls', 'window-ls', 'two-stage'\]"):
         SelfTuningConfig(candidate="batch")
 
 
