@@ -92,14 +92,18 @@ def test_sim_only_reset_options_are_refused(emulator: EmulatorProcess, tmp_path:
 def test_control_period_must_be_a_multiple_of_the_sample_period(emulator: EmulatorProcess, tmp_path: Path) -> None:
     with pytest.raises(InvalidOptionError, match="integer multiple of the device period"):
         _hw_env(emulator.url, tmp_path, control_dt=1.5e-3)
-    env = _hw_env(emulator.url, tmp_path, control_dt=2e-3)
-    try:
-        env.reset(seed=0)
-        times = [env.step(np.zeros(1, dtype=np.float32))[4]["time"] for _ in range(20)]
-        # Every second device sample; a stalled host may skip one more now and then.
-        assert np.median(np.diff(times)) == pytest.approx(2e-3)
-    finally:
-        env.close()
+    # In lockstep (the device's next sample waits for the host's answer) no sample is skipped
+    # however loaded the machine, so every step is exactly every second device sample; in real
+    # time a stalled host skips samples (CI once measured a median of 4 ms under load).
+    with emulator_process("--tcp", "0", "--test-commands", "--seed", "7", "--watchdog-ms", "500",
+                          "--lockstep") as lockstep:
+        env = _hw_env(lockstep.url, tmp_path, control_dt=2e-3)
+        try:
+            env.reset(seed=0)
+            times = [env.step(np.zeros(1, dtype=np.float32))[4]["time"] for _ in range(20)]
+            np.testing.assert_allclose(np.diff(times), 2e-3, rtol=0, atol=1e-9)
+        finally:
+            env.close()
 
 
 def test_step_log_has_a_row_per_step(emulator: EmulatorProcess, tmp_path: Path) -> None:
