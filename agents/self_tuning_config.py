@@ -28,7 +28,7 @@ HOLDS = ("model", "first-window")
 REGRESSORS = ("paper", "products")
 DESIGNS = ("continuous", "sampled")
 CANDIDATES = ("rls", "window-ls", "two-stage")
-COULOMB_SIGNS = ("fast", "centred")
+COULOMB_SIGNS = ("auto", "fast", "centred")
 NAN_POLICIES = ("raise", "hold")
 
 
@@ -75,8 +75,9 @@ class SelfTuningConfig:
     """``"products"`` or ``"paper"`` (``agents.self_tuning.build_regressor``)."""
     tau_s: float = 1e-3
     """Time constant of the fast derivative filters inside the product terms [s]."""
-    coulomb_sign: str = "fast"
-    """How the "products" regressor's Coulomb column takes sgn θ̇1. ``"fast"``: the sign of the
+    coulomb_sign: str = "auto"
+    """How the "products" regressor's Coulomb column takes sgn θ̇1: ``"auto"`` (the default) is
+    ``"centred"`` with the "products" regressor and ``"fast"`` with the "paper" one. ``"fast"``: the sign of the
     fast (τs) velocity, the last non-zero sign held while the encoder does not move (it lags at
     every velocity reversal until the arm has moved back by one count). ``"centred"``: the sign
     of θ1(t + h) − θ1(t − h) with h = ``coulomb_half_width`` (0 where equal), for which the whole
@@ -89,7 +90,7 @@ class SelfTuningConfig:
     """Excitation of the upright windows."""
     hanging_excitation: ExcitationConfig = field(default_factory=_hanging_excitation)
     """Excitation of the hanging identification (wider angle bounds)."""
-    candidate: str = "window-ls"
+    candidate: str = "two-stage"
     """The model a converged window proposes: ``"window-ls"`` (least squares on the window's
     recent samples, from the credibility statistics; ``agents.self_tuning.SelfTuningLQR.
     _candidate``) or ``"rls"`` (the RLS σ̂ (16)-(19) as it stands, mostly the window's last
@@ -168,6 +169,8 @@ class SelfTuningConfig:
         v.choice("design", self.design, DESIGNS)
         v.choice("candidate", self.candidate, CANDIDATES)
         v.choice("coulomb_sign", self.coulomb_sign, COULOMB_SIGNS)
+        if self.coulomb_sign == "auto":
+            object.__setattr__(self, "coulomb_sign", "centred" if self.regressor == "products" else "fast")
         if self.coulomb_sign == "centred" and self.regressor != "products":
             raise InvalidOptionError(
                 f"coulomb_sign: expected 'fast' with regressor={self.regressor!r} (the centred sign is "

@@ -53,13 +53,13 @@ def test_centred_sign_regressor_matches_an_independent_filter_computation() -> N
     th2 = th2.astype(np.float32).astype(np.float64)
     h, d = 10, 3  # coulomb_half_width = 10 ms; the fast filters' lag 3τs/T
     centred = _run(th1, th2, coulomb_sign="centred", coulomb_half_width=h * DT)
-    fast = _run(th1, th2)
+    fast = _run(th1, th2, coulomb_sign="fast")
     diff = th1 - _delay(th1, 2 * h)
     sign_ref = _filt(0, TAU_F, np.sign(diff))
     k0 = 500
     scale = np.abs(sign_ref).max()
     np.testing.assert_allclose(centred[k0:, 5, 0], sign_ref[k0:], rtol=0, atol=1e-6 * scale)
-    # the default's sign (held fast velocity) lags at the reversals: visibly different
+    # the fast sign (held fast velocity) lags at the reversals: visibly different
     assert np.abs(fast[k0:, 5, 0] - sign_ref[k0:]).max() > 0.2 * scale
     # every linear entry is delayed by h samples (the default's by D)
     for tau, row, col, kind, x in ((TAU_F, 0, 0, 2, th1), (TAU_F, 3, 0, 1, th1), (TAU_P, 4, 1, 1, th2)):
@@ -70,8 +70,12 @@ def test_centred_sign_regressor_matches_an_independent_filter_computation() -> N
 
 
 def test_coulomb_sign_is_validated() -> None:
-    with pytest.raises(InvalidOptionError, match=r"coulomb_sign: expected one of \['fast', 'centred'\]"):
+    with pytest.raises(InvalidOptionError, match=r"coulomb_sign: expected one of \['auto', 'fast', 'centred'\]"):
         SelfTuningConfig(coulomb_sign="central")
+    # "auto" (the default) is the centred sign with the products regressor, the fast one with
+    # the paper's (which has no centred channel)
+    assert SelfTuningConfig().coulomb_sign == "centred"
+    assert SelfTuningConfig(regressor="paper").coulomb_sign == "fast"
     with pytest.raises(InvalidOptionError, match="coulomb_sign: expected 'fast' with regressor='paper'"):
         SelfTuningLQR(coulomb_sign="centred", regressor="paper")
     with pytest.raises(InvalidOptionError, match="coulomb_half_width"):

@@ -126,7 +126,7 @@ def test_filter_option_reproduces_the_agent_before_the_observer() -> None:
     # script): balance, an extension trigger, a window, a redesign; with that commit's
     # identification settings (one τf for both rows, the RLS σ̂ as the window's candidate),
     # which later became options
-    us, agent = _golden_run(estimator="filter", pendulum_tau_f=None, candidate="rls")
+    us, agent = _golden_run(estimator="filter", pendulum_tau_f=None, candidate="rls", coulomb_sign="fast")
     assert [e["event"] for e in agent.events] == ["trigger", "estimate", "redesign"]
     before = [0.8745865821838379, 0.2691594958305359, 0.047935497015714645, -0.08927783370018005,
               -1.2660692930221558, -0.16032707691192627]

@@ -74,7 +74,9 @@ def test_regressor_rows_match_an_independent_filter_computation(tau_p: float | N
     t = np.arange(3000) * DT
     th1 = 0.3 * np.sin(2 * np.pi * 0.7 * t) + 0.1 * np.sin(2 * np.pi * 3.1 * t + 0.4)
     th2 = 0.05 * np.sin(2 * np.pi * 1.3 * t + 1.0) + 0.02 * np.sin(2 * np.pi * 4.3 * t)
-    agent = SelfTuningLQR(obs_mode="sensors", tau_f=0.03, pendulum_tau_f=tau_p)
+    # the fast Coulomb sign: the regressor delayed by the fast filters' lag alone (the centred
+    # sign's: tests/test_self_tuning_coulomb_sign.py)
+    agent = SelfTuningLQR(obs_mode="sensors", tau_f=0.03, pendulum_tau_f=tau_p, coulomb_sign="fast")
     agent.reset()
     phi = np.zeros((t.size, 6, 2))
     for k in range(t.size):
@@ -93,14 +95,16 @@ def test_regressor_rows_match_an_independent_filter_computation(tau_p: float | N
 
 def _window_estimate(pendulum_tau_f: float | None, seed: int) -> NDArray[np.float64]:
     """Relative error of σ̂ after 8 s of one estimation window on the default plant at d = 0.45 m,
-    realistic sensors, a 0.5 A excitation, the gain and σ1, σ6 from the true σ."""
+    realistic sensors, a 0.5 A excitation, the gain and σ1, σ6 from the true σ; the fast Coulomb
+    sign, with which these figures were measured (the centred one removes most of what is left:
+    docs/agents.md)."""
     d = 0.45
     s_true = np.asarray(sigma(PlantParams(), d))
     env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", max_episode_steps=10**6,
                    extension={"profile": "constant", "value": d})
     agent = SelfTuningLQR(obs_mode="sensors", sigma0=s_true, nominal_extension=d, hold="model",
                           start_estimation=True, auto_redesign=False, pendulum_tau_f=pendulum_tau_f,
-                          excitation=ExcitationConfig(amplitude=0.5))
+                          excitation=ExcitationConfig(amplitude=0.5), coulomb_sign="fast")
     obs, info = env.reset(seed=seed)
     agent.reset()
     for _ in range(8000):
