@@ -22,7 +22,7 @@ Per sample (one compiled kernel, ``st_step``):
    products of τf-filtered signals (``build_regressor``); the pendulum row of Φ (output 0)
    has a filter of its own, τp = ``pendulum_tau_f`` (default 0.06 s; ``regressor_taus``): the
    encoder-quantization noise of its θ̈2 column otherwise shrinks σ̂2, σ̂3, σ̂5 together;
-   opt-in, ``coulomb_sign="centred"``: sgn θ̇1 of the Coulomb column from θ1(t + h) − θ1(t − h)
+   ``coulomb_sign="centred"`` (the default with this regressor): sgn θ̇1 of the Coulomb column from θ1(t + h) − θ1(t − h)
    (the held fast-velocity sign lags at every reversal of the arm by up to one count's travel),
    the whole regressor then delayed by h (``coulomb_half_width``, 10 ms);
 4. regressor Φ of (5) (or (21) in the hanging position) and y = [i_a, 0];
@@ -43,8 +43,8 @@ Phases (``phase``):
   the excitation waits, and an open window pauses).
 - ``"estimate"``: excitation on, RLS on (P reset to p0·I, λ to λ0, σ̂ kept as the prior), gate
   on. When the gate has converged (after at least ``min_estimate_time``), the window's
-  candidate (``candidate``: by default the least-squares fit on its recent samples; the RLS
-  σ̂; or the two-stage fit on the same samples, ``two_stage_fit``) must be credible on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
+  candidate (``candidate``: by default the two-stage fit on its recent samples,
+  ``two_stage_fit``; the least-squares fit on them; or the RLS σ̂) must be credible on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
   the model in use on the recent samples, the two half-window fits agree, and the new gain
   keeps a stability margin on σ̂ and on both half fits). Then F is replaced and the excitation
   fades out → ``"balance"``. If the halves do not agree yet the window goes on; any other

@@ -91,7 +91,7 @@ class SelfTuningConfig:
     hanging_excitation: ExcitationConfig = field(default_factory=_hanging_excitation)
     """Excitation of the hanging identification (wider angle bounds)."""
     candidate: str = "two-stage"
-    """The model a converged window proposes: ``"window-ls"`` (least squares on the window's
+    """The model a converged window proposes (default ``"two-stage"``, below): ``"window-ls"`` (least squares on the window's
     recent samples, from the credibility statistics; ``agents.self_tuning.SelfTuningLQR.
     _candidate``) or ``"rls"`` (the RLS σ̂ (16)-(19) as it stands, mostly the window's last
     second), or ``"two-stage"`` (the window's recent samples in two stages: the pendulum's

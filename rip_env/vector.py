@@ -12,10 +12,11 @@ draws are the single env's own code; the slot's simulator state is then copied i
 arrays (layout in ``rip_env.core``). Every step is one call of ``rip_env.core.batch_step``.
 Each env's own generator draws, from within the kernel, what the single env would draw, in
 the same order (its PCG64 state is a column of one array that the kernel steps itself, handed
-back to the Generator around every draw from Python: ``rip_env.bitgen``): one uniform per step for the sensor noise, and at an
-autoreset (no options) of an env done at the previous step the initial state's four uniforms
-and the first measurement's noise; the default episodes (plant, sensor, task and profile
-rows cached at construction) give the first measurements, observations and info rows. Only
+back to the Generator around every draw from Python: ``rip_env.bitgen``): one uniform per step
+for the sensor noise, and at an autoreset (no options) of an env done at the previous step the
+initial state's four uniforms and the first measurement's noise; the default episodes (plant,
+sensor, task and profile rows cached at construction) give the first measurements,
+observations and info rows. Only
 envs whose default profile draws from the generator (``random_steps``) autoreset through
 their single env, after the kernel call. Per env, the step runs the extension profile, the
 plant (``rip_env.dynamics.advance_columns``: each plant through ``rip_env.dynamics.substep``,
