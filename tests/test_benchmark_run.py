@@ -217,3 +217,16 @@ def test_an_unstable_length_topples_the_nominal_reference() -> None:
     assert 0.0 < r.metrics["time_upright"] < 20.0
     assert r.metrics["time_upright"] == pytest.approx(r.n_steps * 1e-3)
     assert math.isfinite(r.metrics["ise_theta2"]) and r.metrics["peak_current"] > 0
+
+
+def test_perf_env_sections_are_checked(monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    from benchmarks import perf_env
+
+    with pytest.raises(ValueError, match=r"sections: expected names from \('single', .*found \['vectors'\]"):
+        perf_env.run(sections=("vectors",))
+    monkeypatch.setattr(sys, "argv", ["perf_env.py", "--sections", "growth,bogus"])
+    with pytest.raises(SystemExit) as e:
+        perf_env.main()
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--sections: expected names from" in err and "found ['bogus']" in err
