@@ -72,6 +72,20 @@ class FamilyMember:
         return {"profile": "step", "start": 0.0, "end": self.length, "at": at}
 
 
+def draw_factors(rng: np.random.Generator) -> dict[str, float]:
+    """One plant's factors on the nominal parameters, each uniform in its ``RANGES`` range, drawn
+    from ``rng`` in this order (the order is part of every seeded family)."""
+    u = rng.uniform
+    return {
+        "base_mass": u(*RANGES["mass"]),
+        "extension_mass": u(*RANGES["mass"]),
+        "torque_constant": u(*RANGES["torque_constant"]),
+        "arm_viscous": u(*RANGES["arm_friction"]),
+        "arm_coulomb": u(*RANGES["arm_friction"]),
+        "arm_inertia": u(*RANGES["arm_inertia"]),
+    }
+
+
 def family(seed: int, n: int) -> list[FamilyMember]:
     """``n`` plants drawn from ``numpy.random.default_rng(seed)`` (module docstring)."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -82,16 +96,8 @@ def family(seed: int, n: int) -> list[FamilyMember]:
     base = PlantParams()
     out: list[FamilyMember] = []
     for i in range(n):
-        u = rng.uniform
-        f = {
-            "base_mass": u(*RANGES["mass"]),
-            "extension_mass": u(*RANGES["mass"]),
-            "torque_constant": u(*RANGES["torque_constant"]),
-            "arm_viscous": u(*RANGES["arm_friction"]),
-            "arm_coulomb": u(*RANGES["arm_friction"]),
-            "arm_inertia": u(*RANGES["arm_inertia"]),
-        }
-        length = float(u(*RANGES["length"]))
+        f = draw_factors(rng)
+        length = float(rng.uniform(*RANGES["length"]))
         episode_seed = int(rng.integers(0, 2**31 - 1))
         params = {name: float(getattr(base, name) * v) for name, v in f.items()}
         params["base_inertia"] = float(base.base_inertia * f["base_mass"])

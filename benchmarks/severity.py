@@ -60,7 +60,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.families import RANGES
+from benchmarks.families import draw_factors
 from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams
 
@@ -110,16 +110,7 @@ def spread_params(spread: float, seed: int) -> dict[str, float]:
     Inertias about the links' own centres of mass follow their masses."""
     if not (isinstance(spread, (int, float)) and 0.0 <= spread <= 2.0):
         raise InvalidOptionError(f"spread: expected a number in [0, 2] (factors stay >= 0), found {spread!r}")
-    rng = np.random.default_rng([DRAW_SEED, seed])
-    u = rng.uniform
-    f1 = {
-        "base_mass": u(*RANGES["mass"]),
-        "extension_mass": u(*RANGES["mass"]),
-        "torque_constant": u(*RANGES["torque_constant"]),
-        "arm_viscous": u(*RANGES["arm_friction"]),
-        "arm_coulomb": u(*RANGES["arm_friction"]),
-        "arm_inertia": u(*RANGES["arm_inertia"]),
-    }
+    f1 = draw_factors(np.random.default_rng([DRAW_SEED, seed]))
     f = {k: 1.0 + spread * (float(v) - 1.0) for k, v in f1.items()}
     base = PlantParams()
     params = {k: float(getattr(base, k) * v) for k, v in f.items()}
