@@ -139,6 +139,22 @@ def _check_inputs(
 
 # ---------------------------------------------------------------------------- both
 @numba.njit(cache=True, nogil=True)
+def _solution_status(status: int, imag: float, x: NDArray[np.float64]) -> int:
+    """The design status after a Riccati solve (``_care_eigen``, ``_dare_eigen``) into ``x``:
+    its own status if not 0, else 3 if the solution was complex (imaginary part > 1e-8), 6 if an
+    entry is not finite, 0 if usable."""
+    if status != 0:
+        return status
+    if not imag <= 1e-8:
+        return 3
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            if not math.isfinite(x[i, j]):
+                return 6
+    return 0
+
+
+@numba.njit(cache=True, nogil=True)
 def _stable_subspace_solution(
     w: NDArray[np.complex128], v: NDArray[np.complex128], n: int, discrete: bool, tol: float,
     x_out: NDArray[np.float64],
@@ -230,14 +246,9 @@ def _lqr_kernel(
     rbt = rinv @ b.T
     g = b @ rbt
     status, cond, imag = _care_eigen(a, g, q, x_out)
+    status = _solution_status(status, imag, x_out)
     if status != 0:
         return status, math.inf
-    if not imag <= 1e-8:
-        return 3, math.inf
-    for i in range(n):
-        for j in range(n):
-            if not math.isfinite(x_out[i, j]):
-                return 6, math.inf
     atx = a.T @ x_out
     xa = x_out @ a
     xgx = x_out @ g @ x_out

@@ -66,6 +66,7 @@ from agents.lqr import (
     IllConditionedError,
     NotStabilizableError,
     _dare_eigen,
+    _solution_status,
     zoh_kernel,
 )
 from agents.state_estimator import E_DEV2, estimator_step
@@ -184,14 +185,9 @@ def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
         adt = np.ascontiguousarray(ad.T)
         p = np.empty((n, n))
         status, cond, imag = _dare_eigen(adt, g, w, p)
+        status = _solution_status(status, imag, p)
         if status != 0:
             return status, math.inf
-        if not imag <= 1e-8:
-            return 3, math.inf
-        for i in range(n):
-            for j in range(n):
-                if not math.isfinite(p[i, j]):
-                    return 6, math.inf
         # innovation covariance S = C P Cᵀ + V (2 × 2) and M = P Cᵀ S⁻¹
         s00 = p[0, 0] + vs0
         s01 = p[0, 2]
