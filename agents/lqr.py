@@ -137,6 +137,80 @@ def _check_inputs(
     return a_m, b_m, 0.5 * (q_m + q_m.T), 0.5 * (r_m + r_m.T)
 
 
+# ---------------------------------------------------------------------------- small dense algebra
+# The compiled designs use these loops instead of numba's ``@`` (BLAS) and ``np.linalg.solve`` /
+# ``inv`` / ``det``: on matrices of order 1 to 8 they are as fast, and they compile in a fraction
+# of a second, where numba's versions of ``solve`` alone took about 4 s of a cold start
+# (``benchmarks/cold_start.py``).
+@numba.njit(cache=True, nogil=True)
+def _mm(a: NDArray[Any], b: NDArray[Any]) -> NDArray[Any]:
+    """The product A B (n, k) × (k, m) of two small matrices of one dtype, as a new C array."""
+    n, k = a.shape
+    m = b.shape[1]
+    out = np.zeros((n, m), dtype=a.dtype)
+    for i in range(n):
+        for p in range(k):
+            aip = a[i, p]
+            for j in range(m):
+                out[i, j] += aip * b[p, j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _solve(a: NDArray[Any], b: NDArray[Any]) -> tuple[bool, NDArray[Any]]:
+    """(regular, X) with A X = B for a small square A (n, n) and B (n, m) of one dtype.
+
+    Gaussian elimination with partial pivoting (largest |a_ik| in the column), then back
+    substitution. ``regular`` is False, and X undefined, if a pivot is exactly 0; callers that
+    need a margin check cond(A) first.
+    """
+    n = a.shape[0]
+    m = b.shape[1]
+    lu = np.empty((n, n), dtype=a.dtype)
+    x = np.empty((n, m), dtype=a.dtype)
+    for i in range(n):
+        for j in range(n):
+            lu[i, j] = a[i, j]
+        for j in range(m):
+            x[i, j] = b[i, j]
+    for k in range(n):
+        p = k
+        big = abs(lu[k, k])
+        for i in range(k + 1, n):
+            if abs(lu[i, k]) > big:
+                big = abs(lu[i, k])
+                p = i
+        if big == 0.0:
+            return False, x
+        if p != k:
+            for j in range(n):
+                lu[k, j], lu[p, j] = lu[p, j], lu[k, j]
+            for j in range(m):
+                x[k, j], x[p, j] = x[p, j], x[k, j]
+        for i in range(k + 1, n):
+            f = lu[i, k] / lu[k, k]
+            for j in range(k + 1, n):
+                lu[i, j] -= f * lu[k, j]
+            for j in range(m):
+                x[i, j] -= f * x[k, j]
+    for k in range(n - 1, -1, -1):
+        for j in range(m):
+            acc = x[k, j]
+            for i in range(k + 1, n):
+                acc -= lu[k, i] * x[i, j]
+            x[k, j] = acc / lu[k, k]
+    return True, x
+
+
+@numba.njit(cache=True, nogil=True)
+def _eye(n: int) -> NDArray[np.float64]:
+    """The identity (n, n)."""
+    out = np.zeros((n, n))
+    for i in range(n):
+        out[i, i] = 1.0
+    return out
+
+
 # ---------------------------------------------------------------------------- both
 @numba.njit(cache=True, nogil=True)
 def _solution_status(status: int, imag: float, x: NDArray[np.float64]) -> int:
@@ -156,22 +230,22 @@ def _solution_status(status: int, imag: float, x: NDArray[np.float64]) -> int:
 
 @numba.njit(cache=True, nogil=True)
 def _stable_subspace_solution(
-    w: NDArray[np.complex128], v: NDArray[np.complex128], n: int, discrete: bool, tol: float,
+    margin: NDArray[np.float64], v: NDArray[np.complex128], n: int, tol: float,
     x_out: NDArray[np.float64],
 ) -> tuple[int, float, float]:
-    """X = U2 U1⁻¹ from the n stable eigenvectors [U1; U2] of a Hamiltonian (``discrete``
-    False: Re w < 0, none within ``tol`` of the imaginary axis) or symplectic matrix (True:
-    |w| < 1, none within ``tol`` of the unit circle). Writes X (symmetrized) into ``x_out``;
-    returns (status, cond(U1), max |Im X| / max |X|), the status codes of ``_care_eigen``.
+    """X = U2 U1⁻¹ from the n stable eigenvectors [U1; U2] (columns of ``v``) of a Hamiltonian
+    or symplectic matrix. ``margin`` (2n,) is each eigenvalue's distance past the stability
+    boundary: Re w for a Hamiltonian, |w| − 1 for a symplectic matrix; stable means margin < 0,
+    and none may lie within ``tol`` of 0. Writes X (symmetrized) into ``x_out``; returns
+    (status, cond(U1), max |Im X| / max |X|), the status codes of ``_care_eigen``.
     """
     u1 = np.empty((n, n), dtype=np.complex128)
     u2 = np.empty((n, n), dtype=np.complex128)
     k = 0
     for j in range(2 * n):
-        margin = abs(w[j]) - 1.0 if discrete else w[j].real
-        if abs(margin) <= tol:
+        if abs(margin[j]) <= tol:
             return 1, math.inf, 0.0
-        if margin < 0.0:
+        if margin[j] < 0.0:
             if k == n:
                 return 1, math.inf, 0.0
             for i in range(n):
@@ -188,7 +262,9 @@ def _stable_subspace_solution(
     if not c < 1e10:
         return 2, c, 0.0
     # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ
-    xt = np.linalg.solve(u1.T, u2.T)
+    regular, xt = _solve(u1.T, u2.T)
+    if not regular:
+        return 1, c, 0.0
     xmax = 0.0
     imax = 0.0
     for i in range(n):
@@ -226,32 +302,37 @@ def _care_eigen(
             h[n + i, n + j] = -a[j, i]
             hnorm = max(hnorm, abs(a[i, j]), abs(g[i, j]), abs(q[i, j]))
     w, v = np.linalg.eig(h)
-    return _stable_subspace_solution(w, v, n, False, 1e-9 * max(hnorm, 1e-300), x_out)
+    margin = np.empty(2 * n)
+    for j in range(2 * n):
+        margin[j] = w[j].real
+    return _stable_subspace_solution(margin, v, n, 1e-9 * max(hnorm, 1e-300), x_out)
 
 
 @numba.njit(cache=True, nogil=True)
 def _lqr_kernel(
     a: NDArray[np.float64], b: NDArray[np.float64], q: NDArray[np.float64], r: NDArray[np.float64],
     f_out: NDArray[np.float64], x_out: NDArray[np.float64], poles_out: NDArray[np.complex128],
-) -> tuple[int, float]:
-    """Compiled, verified eigenvector-method LQR (the self-tuning agent's redesign).
+) -> tuple[int, float, float]:
+    """Compiled, verified eigenvector-method LQR (``lqr`` and the self-tuning agent's redesign).
 
     Inputs are assumed validated (shapes, finiteness, R positive definite). Writes F (m, n),
-    X (n, n) and the closed-loop poles (n,). Returns (status, relative residual) with status
-    0 = success, 1 = imaginary-axis eigenvalue / not stabilizable, 2 = ill-conditioned U1,
-    3 = complex X, 4 = residual too large, 5 = closed loop not stable, 6 = non-finite result.
+    X (n, n) and the closed-loop poles (n,). Returns (status, relative residual, cond(U1)) with
+    status 0 = success, 1 = imaginary-axis eigenvalue / not stabilizable, 2 = ill-conditioned
+    U1, 3 = complex X, 4 = residual too large, 5 = closed loop not stable, 6 = non-finite result
+    (residual ∞ where it was not computed, cond(U1) ∞ where it was not).
     """
     n = a.shape[0]
-    rinv = np.linalg.inv(r)
-    rbt = rinv @ b.T
-    g = b @ rbt
+    regular, rbt = _solve(r, np.ascontiguousarray(b.T))
+    if not regular:
+        return 6, math.inf, math.inf
+    g = _mm(b, rbt)
     status, cond, imag = _care_eigen(a, g, q, x_out)
     status = _solution_status(status, imag, x_out)
     if status != 0:
-        return status, math.inf
-    atx = a.T @ x_out
-    xa = x_out @ a
-    xgx = x_out @ g @ x_out
+        return status, math.inf, cond
+    atx = _mm(np.ascontiguousarray(a.T), x_out)
+    xa = _mm(x_out, a)
+    xgx = _mm(_mm(x_out, g), x_out)
     num = 0.0
     den = 0.0
     for i in range(n):
@@ -262,16 +343,22 @@ def _lqr_kernel(
     # the 1-norms here are entry sums, a slightly looser scale than riccati_residual's; the
     # tolerance is the same order
     if not rel <= RESIDUAL_TOL:
-        return 4, rel
-    f = rbt @ x_out
-    f_out[:, :] = f
-    acl = (a - b @ f).astype(np.complex128)
+        return 4, rel, cond
+    f = _mm(rbt, x_out)
+    bf = _mm(b, f)
+    acl = np.empty((n, n), dtype=np.complex128)
+    for i in range(n):
+        for j in range(n):
+            acl[i, j] = a[i, j] - bf[i, j]
+    for i in range(f.shape[0]):
+        for j in range(n):
+            f_out[i, j] = f[i, j]
     e = np.linalg.eigvals(acl)
     for i in range(n):
         poles_out[i] = e[i]
         if not e[i].real < 0.0:
-            return 5, rel
-    return 0, rel
+            return 5, rel, cond
+    return 0, rel, cond
 
 
 _KERNEL_MESSAGES = {
@@ -354,8 +441,12 @@ def _care_checked(
     n = a.shape[0]
     g = b @ np.linalg.solve(r, b.T)
     if method == "eigen":
+        # the self-tuning agent's redesign kernel: one compilation serves both (a cold start
+        # compiles it here, not at the first redesign in a running loop)
         x = np.empty((n, n))
-        status, cond, imag = _care_eigen(a, g, q, x)
+        f_k = np.empty((b.shape[1], n))
+        poles = np.empty(n, dtype=np.complex128)
+        status, rel, cond = _lqr_kernel(a, b, q, r, f_k, x, poles)
         if status == 1:
             raise NotStabilizableError(
                 "Hamiltonian: expected no eigenvalues on the imaginary axis, n stable ones and a "
@@ -365,10 +456,11 @@ def _care_checked(
             raise IllConditionedError(
                 f"stable eigenvectors: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}"
             )
-        if imag > 1e-8:
+        if status == 4:
             raise IllConditionedError(
-                f"Riccati solution: expected a real X, found relative imaginary part {imag:.3g}"
+                f"Riccati residual: expected <= {RESIDUAL_TOL:g} (relative), found {rel:.3g}"
             )
+        raise_for_status(status)
     elif method == "schur":
         h = np.block([[a, -g], [-q, -a.T]])
         hn = float(np.abs(h).max())
@@ -449,15 +541,24 @@ def expm_kernel(m: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     while norm > 0.5 and s < 60:
         norm *= 0.5
         s += 1
-    a = m * (0.5**s)
-    term = np.eye(n)
-    acc = np.eye(n)
+    scale = 0.5**s
+    a = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            a[i, j] = m[i, j] * scale
+    term = _eye(n)
+    acc = _eye(n)
     for k in range(1, 17):
-        term = term @ a / k
-        acc += term
+        term = _mm(term, a)
+        for i in range(n):
+            for j in range(n):
+                term[i, j] /= k
+                acc[i, j] += term[i, j]
     for _ in range(s):
-        acc = acc @ acc
-    out[:, :] = acc
+        acc = _mm(acc, acc)
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = acc[i, j]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -530,21 +631,25 @@ def _dare_eigen(
     ``_care_eigen`` (1 also for a singular A, or an eigenvalue within 1e-9 of the unit circle).
     """
     n = a.shape[0]
-    if not abs(np.linalg.det(a)) > 1e-300:
+    regular, ai = _solve(a, _eye(n))
+    if not regular:
         return 1, math.inf, 0.0
-    ait = np.linalg.inv(a).T
-    gait = g @ ait
-    top_left = a + gait @ q
-    bottom_left = -(ait @ q)
+    ait = np.ascontiguousarray(ai.T)
+    gait = _mm(g, ait)
+    gaitq = _mm(gait, q)
+    aitq = _mm(ait, q)
     z = np.empty((2 * n, 2 * n), dtype=np.complex128)
     for i in range(n):
         for j in range(n):
-            z[i, j] = top_left[i, j]
+            z[i, j] = a[i, j] + gaitq[i, j]
             z[i, n + j] = -gait[i, j]
-            z[n + i, j] = bottom_left[i, j]
+            z[n + i, j] = -aitq[i, j]
             z[n + i, n + j] = ait[i, j]
     w, v = np.linalg.eig(z)
-    return _stable_subspace_solution(w, v, n, True, 1e-9, x_out)
+    margin = np.empty(2 * n)
+    for j in range(2 * n):
+        margin[j] = abs(w[j]) - 1.0
+    return _stable_subspace_solution(margin, v, n, 1e-9, x_out)
 
 
 def dare(

@@ -66,6 +66,8 @@ from agents.lqr import (
     IllConditionedError,
     NotStabilizableError,
     _dare_eigen,
+    _eye,
+    _mm,
     _solution_status,
     zoh_kernel,
 )
@@ -201,12 +203,12 @@ def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
             m[i, 0] = p[i, 0] * i00 + p[i, 2] * i01
             m[i, 1] = p[i, 0] * i01 + p[i, 2] * i11
         # residual of P = Ad P Adᵀ − Ad P Cᵀ S⁻¹ C P Adᵀ + W  (Ad P Cᵀ S⁻¹ C P Adᵀ = Ad M C P Adᵀ)
-        apa = ad @ p @ adt
+        apa = _mm(_mm(ad, p), adt)
         mcp = np.zeros((n, n))
         for i in range(n):
             for j in range(n):
                 mcp[i, j] = m[i, 0] * p[0, j] + m[i, 1] * p[2, j]
-        corr = ad @ mcp @ adt
+        corr = _mm(_mm(ad, mcp), adt)
         num = 0.0
         den = 0.0
         for i in range(n):
@@ -217,11 +219,11 @@ def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
         if not rel <= 1e-8:
             return 4, rel
         # error dynamics of the prediction: Ad (I − M C)
-        imc = np.eye(n)
+        imc = _eye(n)
         for i in range(n):
             imc[i, 0] -= m[i, 0]
             imc[i, 2] -= m[i, 1]
-        e = np.linalg.eigvals((ad @ imc).astype(np.complex128))
+        e = np.linalg.eigvals(_mm(ad, imc).astype(np.complex128))
         for i in range(n):
             poles_out[i] = e[i]
             if not abs(e[i]) < 1.0:

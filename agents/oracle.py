@@ -64,7 +64,7 @@ class OracleLQR(FixedLQR):
         """Set the gain (and the observer) to the designs of σ(params, d), d [m] (clipped to the stroke)."""
         d = min(max(d, 0.0), self.params.stroke)
         a, b = linear_matrices(sigma(self.params, d), self.l1, self.g)
-        status, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
+        status, _, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
         raise_for_status(status)
         if self._kalman:
             cfg = self.observer_config

@@ -1067,7 +1067,7 @@ class SelfTuningLQR(PerEnvAgent):
         a, b = linear_matrices(s, self.l1, self.g)
         if self.config.design == "continuous":
             # the kernel verifies the Riccati residual and that A(σ̂) − B F is stable
-            status, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
+            status, _, _ = _lqr_kernel(a, b, Q_PAPER, R_PAPER, self._f, self._x, self._poles)
             if status != 0:
                 return None, f"LQR on A(σ̂) failed (kernel status {status}: see agents.lqr._lqr_kernel)"
             return self._f[0].copy(), "ok"

@@ -108,7 +108,7 @@ def test_kernel_matches_reference() -> None:
         f = np.zeros((1, 4))
         x = np.zeros((4, 4))
         poles = np.zeros(4, dtype=complex)
-        status, res = _lqr_kernel(a, b, q, r, f, x, poles)
+        status, res, _ = _lqr_kernel(a, b, q, r, f, x, poles)
         assert status == 0 and res < 1e-10
         np.testing.assert_allclose(f, lqr(a, b, q, r, method="schur")[0], rtol=1e-8)
 
@@ -121,7 +121,7 @@ def test_not_stabilizable() -> None:
         with pytest.raises(NotStabilizableError, match="stabilizable"):
             lqr(a, b, np.eye(2), np.eye(1), method=method)
     f = np.zeros((1, 2))
-    status, _ = _lqr_kernel(a, b, np.eye(2), np.eye(1), f, np.zeros((2, 2)), np.zeros(2, dtype=complex))
+    status, _, _ = _lqr_kernel(a, b, np.eye(2), np.eye(1), f, np.zeros((2, 2)), np.zeros(2, dtype=complex))
     assert status == 1
     with pytest.raises(NotStabilizableError):
         dlqr(np.diag([1.5, 0.5]), b, np.eye(2), np.eye(1))

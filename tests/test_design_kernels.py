@@ -1,0 +1,100 @@
+"""The compiled design kernels' small dense algebra (``agents.lqr._mm``, ``_solve``, ``_eye``)
+against numpy, and what a cold start of the self-tuning agent compiles (issue 15: compile
+less; issue 11: nothing may compile at the first redesign of a running loop)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.lqr import _eye, _mm, _solve
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.complex128])
+@pytest.mark.parametrize("shape", [(1, 1, 1), (4, 4, 4), (4, 2, 3), (8, 8, 4)])
+def test_mm_is_the_matrix_product(dtype: type, shape: tuple[int, int, int]) -> None:
+    rng = np.random.default_rng(sum(shape))
+    n, k, m = shape
+    a = rng.standard_normal((n, k)).astype(dtype)
+    b = rng.standard_normal((k, m)).astype(dtype)
+    if dtype is np.complex128:
+        a = a + 1j * rng.standard_normal((n, k))
+        b = b + 1j * rng.standard_normal((k, m))
+    np.testing.assert_allclose(_mm(a, b), a @ b, rtol=1e-13, atol=1e-13)
+    # a transposed (F-order) operand, as the kernels pass
+    np.testing.assert_allclose(_mm(np.ascontiguousarray(b.T), a.T.copy()), b.T @ a.T, rtol=1e-13, atol=1e-13)
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.complex128])
+@pytest.mark.parametrize("n,m", [(1, 1), (4, 4), (4, 1), (8, 3)])
+def test_solve_matches_numpy_and_pivots(dtype: type, n: int, m: int) -> None:
+    rng = np.random.default_rng(10 * n + m)
+    a = rng.standard_normal((n, n)).astype(dtype)
+    b = rng.standard_normal((n, m)).astype(dtype)
+    if dtype is np.complex128:
+        a = a + 1j * rng.standard_normal((n, n))
+    if n > 1:
+        a[0, 0] = 0.0  # needs a row exchange: without pivoting the first step divides by 0
+    regular, x = _solve(a, b)
+    assert regular
+    np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(a @ x, b, rtol=1e-10, atol=1e-12)
+
+
+def test_solve_reports_a_singular_matrix() -> None:
+    a = np.array([[1.0, 2.0], [2.0, 4.0]])
+    regular, _ = _solve(a, np.eye(2))
+    assert not regular
+    assert not _solve(np.zeros((3, 3)), np.ones((3, 1)))[0]
+
+
+def test_eye() -> None:
+    np.testing.assert_array_equal(_eye(5), np.eye(5))
+
+
+_COLD = """
+import json, numpy as np
+from numba.core import event
+from agents.self_tuning import SelfTuningLQR
+from agents.lqr import _lqr_kernel
+from agents.observer import _kalman_kernel
+names = []
+class _Rec(event.Listener):
+    def on_start(self, ev):
+        names.append(ev.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, ev):
+        pass
+event.register("numba:compile", _Rec())
+agent = SelfTuningLQR()
+built = list(names)
+names.clear()
+done, why = agent.try_redesign(agent.sigma_nominal * np.array([1.0, 1.1, 1.1, 1.0, 1.0, 1.0]))
+print(json.dumps({"built": built, "redesign": list(names), "done": done, "why": why,
+                  "lqr_loaded": len(_lqr_kernel.overloads), "kalman_loaded": len(_kalman_kernel.overloads)}))
+"""
+
+
+def test_a_cold_agent_compiles_its_redesign_kernels_up_front_and_no_numba_linalg_solve(tmp_path: Path) -> None:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    env.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", _COLD], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    fig = json.loads(out.stdout.strip().splitlines()[-1])
+    assert fig["done"], fig["why"]
+    # the gain and observer redesigns run on kernels the constructor compiled: a first
+    # redesign inside a running 1 kHz loop must not stop it for seconds of compilation
+    assert fig["lqr_loaded"] >= 1 and fig["kalman_loaded"] >= 1
+    assert fig["redesign"] == [], fig["redesign"]
+    # numba's np.linalg.solve, BLAS-backed @ and array expressions (with their shape-error
+    # message formatting) took most of the cold start; the design kernels use agents.lqr's loops
+    heavy = [n for n in fig["built"] if n.startswith(("solve_impl", "dot_2", "ol_raise_with_shape_context"))]
+    assert heavy == [], heavy
