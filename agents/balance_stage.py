@@ -139,6 +139,11 @@ class BalanceStage:
         self.ox = np.zeros(N_OX)
         validate.real("switch_angle", switch_angle, lo=0.0, lo_open=True, hi=math.pi, unit="rad")
         self.switch = float(switch_angle)
+        # compile (or load) the kernel now, on a scratch estimator, rather than at the first
+        # balance sample of a running loop (tests/test_no_midrun_compile.py)
+        st, ox = self.st.copy(), self.ox.copy()
+        self.step(StateEstimator(), 0.0, 0.0)
+        self.st[:], self.ox[:] = st, ox
 
     @property
     def gain(self) -> NDArray[np.float64]:

@@ -131,6 +131,10 @@ class CommissioningPipeline(PerEnvAgent):
             raise InvalidOptionError("task: the pipeline's self-tuning stage always starts hanging")
         self.tuner = SelfTuningLQR(obs_mode=obs_mode, control_dt=control_dt, params=self.params,
                                    task="hanging", **self_tuning)
+        # the swing-up stage is built from the hanging estimate inside the running loop; one on
+        # the nominal model now compiles (or loads) its kernel before (tests/test_no_midrun_compile.py)
+        SwingUpStage(model_coefficients(self.params, self.tuner.sigma_nominal, 0.0), self.params.current_max,
+                     self.swing_config)
         self.supervisor = Supervisor(GRAPH)
         self._peers = []
         self._reset_one()

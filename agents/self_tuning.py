@@ -613,6 +613,10 @@ class SelfTuningLQR(PerEnvAgent):
         self._x = np.zeros((4, 4))
         self._poles = np.zeros(4, dtype=np.complex128)
         self._init_observer()
+        # the kernels that begin_balance calls from Python: compiled (or loaded) now, not at the
+        # catch inside a running loop (tests/test_no_midrun_compile.py)
+        wrap(0.0)
+        df2t_steady(self.estimator.fb.copy(), np.zeros(2), 0, 2)
         self._peers = []
         self._reset_one()
 

@@ -363,6 +363,10 @@ class SwingUpStage:
         self.model = m.copy()
         self.cfg = config.vector(self.model, i_max)
         self.st = np.zeros(N_STATE)
+        # compile (or load) the kernel now, on a scratch estimator, rather than at the first
+        # swing-up sample of a running loop (tests/test_no_midrun_compile.py)
+        self.step(StateEstimator(), 0.0, math.pi, 0.0)
+        self.st[:] = 0.0
 
     def reset(self) -> None:
         """Forget the last sample's event and energy."""
