@@ -138,10 +138,11 @@ def _check_inputs(
 
 
 # ---------------------------------------------------------------------------- small dense algebra
-# The compiled designs use these loops instead of numba's ``@`` (BLAS) and ``np.linalg.solve`` /
-# ``inv`` / ``det``: on matrices of order 1 to 8 they are as fast, and they compile in a fraction
-# of a second, where numba's versions of ``solve`` alone took about 4 s of a cold start
-# (``benchmarks/cold_start.py``).
+# The compiled designs use these loops instead of numba's ``@`` (BLAS), ``np.linalg.solve`` /
+# ``inv`` / ``det`` and whole-array expressions: on matrices of order 1 to 8 the redesign is as
+# fast with them (``benchmarks/perf_agents.py``), and they compile in a fraction of a second,
+# where numba's ``solve`` alone took about 4 s of a cold start and the shape-error messages of
+# its array expressions about 2.7 s (``benchmarks/cold_start.py``).
 @numba.njit(cache=True, nogil=True)
 def _mm(a: NDArray[Any], b: NDArray[Any]) -> NDArray[Any]:
     """The product A B (n, k) × (k, m) of two small matrices of one dtype, as a new C array."""
