@@ -20,11 +20,17 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 - cold start (``benchmarks/cold_start.py``): fresh interpreters with an empty numba cache
   (``NUMBA_CACHE_DIR`` a new temporary folder): first single-env step, first vector step,
   first ``SelfTuningLQR.predict``, each also with that cache filled.
+- anchors (optional, ``pip install -e ".[anchors]"``): the vector env against
+  ``CartPoleVectorEnv``, gymnax's ``CartPole-v1`` on JAX-CPU (``jax.jit`` of ``jax.vmap`` of
+  its step in a ``jax.lax.scan`` over the timed block, compile excluded) and EnvPool's
+  ``CartPole-v1`` (``num_threads=1``, synchronous: ``batch_size = num_envs``) at each N of the
+  growth table, all timed in turn in the same process; ``cpu_per_wall`` says how many cores
+  each really used. An anchor that is not installed gives a row that says so (nothing timed).
 
 Every row carries the 1-minute load average when it was measured (``load_avg``): on a shared
 machine the absolute figures, and the thread speedups most of all, depend on it.
 
-Run ``python benchmarks/perf_env.py [--quick] [--repeats R] [--sections single,vector,growth,threads,cold]``; ``benchmarks/perf.py`` imports
+Run ``python benchmarks/perf_env.py [--quick] [--repeats R] [--sections single,vector,growth,threads,cold,anchors]``; ``benchmarks/perf.py`` imports
 ``run``.
 """
 
@@ -38,7 +44,7 @@ os.environ["OPENBLAS_NUM_THREADS"] = "1"
 import argparse
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -48,17 +54,28 @@ ENV_ID = "RotaryPendulumExtensible-v0"
 GROWTH_N = (1, 16, 256, 1024, 4096, 16384)
 THREAD_N = (4096, 16384)
 VECTOR_N = 1024
+ANCHOR_N_QUICK = (16, 1024, 4096, 16384)
+"""The anchors' N with ``quick`` (``GROWTH_N`` otherwise): the issue's 1024 and 4096, the ends."""
+ENVPOOL_THREADS = 1
+ANCHORS_HINT = 'pip install -e ".[anchors]"'
+
+
+def _medians(rates: Sequence[Callable[[], float]], repeats: int) -> list[float]:
+    """Medians of ``repeats`` timings of each callable, taken in turn (one of each per round);
+    each callable returns units per second."""
+    runs: list[list[float]] = [[] for _ in rates]
+    for _ in range(repeats):
+        for timed, out in zip(rates, runs):
+            out.append(timed())
+    return [float(np.median(r)) for r in runs]
 
 
 def _median_rates(
     ours: Callable[[], float], base: Callable[[], float], repeats: int
 ) -> tuple[float, float]:
     """Medians of ``repeats`` alternating timings; each callable returns units per second."""
-    a, b = [], []
-    for _ in range(repeats):
-        a.append(ours())
-        b.append(base())
-    return float(np.median(a)), float(np.median(b))
+    a, b = _medians((ours, base), repeats)
+    return a, b
 
 
 def _single_rate(env: Any, steps: int) -> Callable[[], float]:
@@ -111,7 +128,7 @@ def _ours(n: int, parallel: bool = False) -> tuple[Any, np.ndarray]:
     return env, np.zeros((n, 1), dtype=np.float32)
 
 
-def _row(name: str, value: float, unit: str, **extra: Any) -> dict[str, Any]:
+def _row(name: str, value: float | None, unit: str, **extra: Any) -> dict[str, Any]:
     row: dict[str, Any] = {"name": name, "value": value, "unit": unit}
     row.update(extra)
     if hasattr(os, "getloadavg"):
@@ -119,9 +136,9 @@ def _row(name: str, value: float, unit: str, **extra: Any) -> dict[str, Any]:
     return row
 
 
-SECTIONS = ("single", "vector", "growth", "threads", "cold")
+SECTIONS = ("single", "vector", "growth", "threads", "cold", "anchors")
 """Groups of rows ``run`` can be limited to: the single env, the vector env at 1024 with the
-physics floor, the cost growth, the threads, the cold start."""
+physics floor, the cost growth, the threads, the cold start, the outside anchors."""
 
 
 def run(
@@ -163,6 +180,8 @@ def run(
         from benchmarks import cold_start
 
         rows.extend(cold_start.run(repeats=1))
+    if "anchors" in sections:
+        rows.extend(_anchor_rows(repeats, quick))
     return rows
 
 
@@ -273,6 +292,128 @@ def _thread_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
         ))
         env.close()
         par_env.close()
+    return rows
+
+
+def _cpu_per_wall(rate: Callable[[], float], shares: list[float]) -> Callable[[], float]:
+    """``rate``, also appending to ``shares`` the process CPU time over the wall time of each
+    call (about 1 on one thread, up to the core count on all of them)."""
+
+    def timed() -> float:
+        c0, t0 = time.process_time(), time.perf_counter()
+        r = rate()
+        shares.append((time.process_time() - c0) / (time.perf_counter() - t0))
+        return r
+
+    return timed
+
+
+def _gymnax_rate(n: int, steps: int) -> Callable[[], float]:
+    """env-steps/s of gymnax's ``CartPole-v1`` for ``n`` envs, action 1 (as ``_cartpole``).
+
+    ``jax.vmap`` of gymnax's ``step`` (obs, state, reward, terminated, truncated, info; it autoresets a done env,
+    as gymnax does it) inside a
+    ``jax.lax.scan`` of ``steps`` steps under ``jax.jit``: one compiled call per timed run, no
+    Python per step; each step splits one key per env, as gymnax's ``step`` takes. The rewards are summed in the carry so that nothing is dead code. The
+    compile happens in a warm-up call before the first timed run; each timed run ends with
+    ``block_until_ready``. The state carries on from one timed run to the next.
+    """
+    import gymnax
+    import jax
+    import jax.numpy as jnp
+
+    env, params = gymnax.make("CartPole-v1")
+    step = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    action = jnp.ones(n, dtype=jnp.int32)
+
+    @jax.jit
+    def block(key: Any, state: Any, ret: Any) -> tuple[Any, Any, Any]:
+        def one(carry: tuple[Any, Any, Any], _: None) -> tuple[tuple[Any, Any, Any], None]:
+            key, state, ret = carry
+            key, sub = jax.random.split(key)
+            _, state, reward, *_ = step(jax.random.split(sub, n), state, action, params)
+            return (key, state, ret + reward), None
+
+        carry, _ = jax.lax.scan(one, (key, state, ret), None, length=steps)
+        return carry
+
+    key, sub = jax.random.split(jax.random.key(0))
+    _, state = jax.vmap(env.reset, in_axes=(0, None))(jax.random.split(sub, n), params)
+    carry = jax.block_until_ready(block(key, state, jnp.zeros(n)))  # compiles
+
+    def timed() -> float:
+        nonlocal carry
+        t0 = time.perf_counter()
+        carry = jax.block_until_ready(block(*carry))
+        return steps * n / (time.perf_counter() - t0)
+
+    return timed
+
+
+def _envpool_rate(n: int, steps: int) -> tuple[Any, Callable[[], float]]:
+    """EnvPool's ``CartPole-v1`` for ``n`` envs (synchronous, ``ENVPOOL_THREADS`` worker
+    threads, its own autoreset), action 1, and its ``_vector_rate``."""
+    import warnings
+
+    import envpool
+
+    with warnings.catch_warnings():
+        # EnvPool's float64 Box bounds and its notice that reset(seed=) is ignored (the seed
+        # is make's): neither changes what is timed.
+        warnings.simplefilter("ignore", UserWarning)
+        env = envpool.make(
+            "CartPole-v1", env_type="gymnasium", num_envs=n, batch_size=n,
+            num_threads=ENVPOOL_THREADS, seed=0,
+        )
+        return env, _vector_rate(env, steps, np.ones(n, dtype=np.int32))
+
+
+def _installed(package: str) -> bool:
+    """Whether ``package`` can be imported, without importing it (JAX takes seconds)."""
+    import importlib.util
+
+    return importlib.util.find_spec(package) is not None
+
+
+def _anchor_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
+    """Our vector env against CartPoleVectorEnv, gymnax's CartPole (JAX on the CPU) and
+    EnvPool's CartPole for N in ``GROWTH_N`` (``ANCHOR_N_QUICK`` with ``quick``), all timed in
+    turn in this process; one skip row (with the install hint) per anchor not installed."""
+    have = {name: _installed(name) for name in ("gymnax", "envpool")}
+    rows = [
+        _row(f"anchors: {name} CartPole-v1", None, "env-steps/s",
+             skipped=f"{name} is not installed: {ANCHORS_HINT}")
+        for name, found in have.items() if not found
+    ]
+    if not any(have.values()):
+        return rows  # ours against CartPoleVectorEnv alone is the growth section
+    for n in ANCHOR_N_QUICK if quick else GROWTH_N:
+        steps = max(5, (20_000 if quick else 200_000) // n)
+        (ours_env, ours_act), (cp_env, cp_act) = _ours(n), _cartpole(n)
+        envs = [ours_env, cp_env]
+        rates = [_vector_rate(ours_env, steps, ours_act), _vector_rate(cp_env, steps, cp_act)]
+        labels = [f"CartPoleVectorEnv({n}), 1 thread"]
+        if have["gymnax"]:
+            rates.append(_gymnax_rate(n, steps))
+            labels.append(f"gymnax CartPole-v1 x{n}, JAX CPU, jit+vmap+lax.scan of {steps} steps")
+        if have["envpool"]:
+            pool, pool_rate = _envpool_rate(n, steps)
+            envs.append(pool)
+            rates.append(pool_rate)
+            labels.append(f"envpool CartPole-v1 x{n}, num_threads={ENVPOOL_THREADS}")
+        shares: list[list[float]] = [[] for _ in rates]
+        ours_n, *anchors = _medians(
+            [_cpu_per_wall(r, s) for r, s in zip(rates, shares)], repeats
+        )
+        for label, value, share in zip(labels, anchors, shares[1:]):
+            rows.append(_row(
+                f"anchors: vector env N={n}", ours_n, "env-steps/s", baseline=label,
+                baseline_value=value, ratio=ours_n / value,
+                cpu_per_wall=round(float(np.median(share)), 2),
+                ours_cpu_per_wall=round(float(np.median(shares[0])), 2),
+            ))
+        for env in envs:
+            env.close()
     return rows
 
 

@@ -230,3 +230,40 @@ def test_perf_env_sections_are_checked(monkeypatch: pytest.MonkeyPatch, capsys: 
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "--sections: expected names from" in err and "found ['bogus']" in err
+
+
+def test_perf_env_anchors_not_installed_are_skip_rows(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from benchmarks import perf, perf_env
+
+    # As in CI and the main environment, where the anchors extra is not installed; nothing is
+    # timed then (the growth section already has ours against CartPoleVectorEnv).
+    monkeypatch.setattr(perf_env, "_installed", lambda package: False)
+    monkeypatch.setattr(perf_env, "_ours", lambda *a, **k: pytest.fail("timed with no anchor"))
+    assert "anchors" in perf_env.SECTIONS  # so benchmarks/perf.py, which runs them all, has it
+    rows = perf_env.run(repeats=1, quick=True, sections=("anchors",))
+    assert [r["name"] for r in rows] == ["anchors: gymnax CartPole-v1", "anchors: envpool CartPole-v1"]
+    for r, package in zip(rows, ("gymnax", "envpool")):
+        assert r["value"] is None
+        assert r["skipped"] == f'{package} is not installed: pip install -e ".[anchors]"'
+    assert 'skipped=gymnax is not installed: pip install -e ".[anchors]"' in perf.markdown_table({"perf_env": rows})
+    monkeypatch.setattr(sys, "argv", ["perf_env.py", "--sections", "anchors", "--quick"])
+    perf_env.main()
+    assert capsys.readouterr().out.count('is not installed: pip install -e ".[anchors]"') == 2
+
+
+def test_perf_env_anchors_time_gymnax_and_envpool_when_installed(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("gymnax")
+    pytest.importorskip("envpool")
+    from benchmarks import perf_env
+
+    monkeypatch.setattr(perf_env, "ANCHOR_N_QUICK", (3,))
+    rows = perf_env.run(repeats=2, quick=True, sections=("anchors",))
+    assert [r["baseline"].split()[0] for r in rows] == ["CartPoleVectorEnv(3),", "gymnax", "envpool"]
+    steps = 20_000 // 3
+    assert f"lax.scan of {steps} steps" in rows[1]["baseline"] and "num_threads=1" in rows[2]["baseline"]
+    for r in rows:
+        assert r["name"] == "anchors: vector env N=3" and r["value"] == rows[0]["value"] > 0
+        assert r["baseline_value"] > 0 and r["ratio"] == pytest.approx(r["value"] / r["baseline_value"])
+        assert 0 < r["cpu_per_wall"] <= 2.5 and "skipped" not in r
