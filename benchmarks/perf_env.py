@@ -311,12 +311,13 @@ def _cpu_per_wall(rate: Callable[[], float], shares: list[float]) -> Callable[[]
 def _gymnax_rate(n: int, steps: int) -> Callable[[], float]:
     """env-steps/s of gymnax's ``CartPole-v1`` for ``n`` envs, action 1 (as ``_cartpole``).
 
-    ``jax.vmap`` of gymnax's ``step`` (obs, state, reward, terminated, truncated, info; it autoresets a done env,
-    as gymnax does it) inside a
-    ``jax.lax.scan`` of ``steps`` steps under ``jax.jit``: one compiled call per timed run, no
-    Python per step; each step splits one key per env, as gymnax's ``step`` takes. The rewards are summed in the carry so that nothing is dead code. The
-    compile happens in a warm-up call before the first timed run; each timed run ends with
-    ``block_until_ready``. The state carries on from one timed run to the next.
+    ``jax.vmap`` of gymnax's ``step`` (which returns obs, state, reward, terminated, truncated,
+    info and autoresets a done env, as gymnax does it) inside a ``jax.lax.scan`` of ``steps``
+    steps under ``jax.jit``: one compiled call per timed run, no Python per step. Each step
+    splits one key per env, as gymnax's ``step`` takes; the rewards are summed in the carry so
+    that nothing is dead code. The compile happens in a warm-up call before the first timed
+    run; each timed run ends with ``block_until_ready``. The state carries on from one timed
+    run to the next.
     """
     import gymnax
     import jax
