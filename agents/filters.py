@@ -73,7 +73,11 @@ PACKED = 2 * (ORDER + 1) + ORDER
 """Row length of a packed filter bank."""
 
 
-@numba.njit(cache=True, nogil=True)
+# Explicit signatures: a call from compiled code passes its constant channel bounds as Literal
+# ints, and without them numba compiled one copy per pair of constants (four of df2t_step and
+# two of df2t_steady in a cold start of the self-tuning agent); with them every call converts
+# to the one int64 signature.
+@numba.njit("void(float64[:, ::1], float64[::1], float64[::1], int64, int64)", cache=True, nogil=True)
 def df2t_step(fb: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], k0: int, k1: int) -> None:
     """One sample of channels k0 ≤ k < k1 of the packed bank ``fb`` (n, 11), in place.
 
@@ -88,7 +92,7 @@ def df2t_step(fb: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.flo
         y[k] = yk
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit("void(float64[:, ::1], float64[::1], int64, int64)", cache=True, nogil=True)
 def df2t_steady(fb: NDArray[np.float64], x: NDArray[np.float64], k0: int, k1: int) -> None:
     """Set channels k0 ≤ k < k1 to their steady state for constant inputs x[k] (no start transient)."""
     for k in range(k0, k1):

@@ -7,8 +7,10 @@ earlier run). Rows:
 - ``single``: ``gym.make("RotaryPendulumExtensible-v0")`` + ``reset`` + one ``step``;
 - ``vector``: ``gym.make_vec(..., num_envs=4, vectorization_mode="vector_entry_point")`` +
   ``reset`` + one ``step`` (which also builds its private single envs);
-- ``self_tuning``: ``SelfTuningLQR()`` + one ``predict`` on the reset observation of a single env
-  (``obs_mode="sensors"``, the agent's default; the env's own compilation is not counted);
+- ``self_tuning``: ``from agents.self_tuning import SelfTuningLQR`` (kernels with explicit
+  signatures compile at import) + ``SelfTuningLQR()`` + one ``predict`` on the reset observation
+  of a single env (``obs_mode="sensors"``, the agent's default; the env's own compilation is not
+  counted);
 
 each once more with the cache the cold run filled (``warm``: the kernels load from disk).
 Every figure is the wall time of the calls after the imports (``import_s`` is given apart;
@@ -64,13 +66,13 @@ vec.reset(seed=0)
 vec.step(np.zeros((4, 1), dtype=np.float32))
 """,
     "self_tuning": """
-from agents.self_tuning import SelfTuningLQR
 t1 = time.perf_counter()
 c1 = time.process_time()
 env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors")
 obs, _ = env.reset(seed=0)
 t_env = time.perf_counter()
 c_env = time.process_time()
+from agents.self_tuning import SelfTuningLQR
 agent = SelfTuningLQR()
 agent.predict(obs)
 """,
