@@ -505,6 +505,11 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         if self._disturbances is not None:
             self._disturbances.start((m.theta1, m.theta2, m.current, m.extension))
         self._fill_obs(m, 0.0, 0.0)
+        # compile (or load) step's task kernel now, on a scratch observation: with the hardware
+        # backend a first compilation inside step would hold the next command past the
+        # device's watchdog (tests/test_no_midrun_compile.py)
+        evaluate(self._task(), m.theta1, m.theta2, m.theta1, m.theta2, m.current, m.extension, 0.0,
+                 np.empty_like(self._obs))
         self._frames = []
         if self.render_mode in ("human", "rgb_array_list"):
             self._render_frame()

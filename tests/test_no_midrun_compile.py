@@ -1,4 +1,5 @@
-"""No compiled kernel is first called inside a running control loop (hardware safety).
+"""No compiled kernel is first called inside a running control loop (hardware safety): not the
+agents' (below) and not the task kernel of the env's step, which every backend runs.
 
 With a cold numba cache a kernel's first call compiles it (a second or more), and even a warm
 cache loads it from disk: on the device that outlasts the 20 ms watchdog. Every kernel an agent
@@ -73,3 +74,24 @@ def test_agents_compile_every_kernel_before_the_loop(name: str, task: str, secon
     fig = json.loads(out.stdout.strip().splitlines()[-1])
     assert phases <= set(fig["phases"]), fig  # the episode went through the phases it is meant to test
     assert fig["added"] == {}, fig
+
+
+_ENV_SCRIPT = """
+import json, numpy as np, gymnasium as gym
+import rip_env
+from rip_env import task
+env = gym.make(rip_env.ENV_ID, obs_mode="sensors")
+env.reset(seed=0)
+print(json.dumps({"evaluate": len(task.evaluate.overloads)}))
+"""
+
+
+def test_env_reset_compiles_the_step_kernel_every_backend_shares() -> None:
+    # rip_env.task.evaluate runs in every backend's step, the hardware one's included: it must
+    # be compiled (or loaded) by reset, before the device is commanded at 1 kHz
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    env.pop("NUMBA_DISABLE_JIT", None)
+    out = subprocess.run([sys.executable, "-c", _ENV_SCRIPT], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1])["evaluate"] >= 1
