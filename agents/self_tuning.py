@@ -56,7 +56,10 @@ Phases (``phase``):
   excitation — the gain of the running estimate is installed at once if credible (the halves
   need not agree), the window closes and a confirmation window under the new gain opens
   ``settle_time`` later; if it is not credible the excitation stops at once and the window
-  closes. In every window the kernel latches the excitation off in the very sample in which
+  closes. With ``emergency_backoff`` (default) a confirmation window that ends in another
+  emergency counts as a retry: the next confirmation excites at ``retry_scale`` × the amplitude
+  (on some plants the full excitation drives |θ2| past 0.10 rad under any gain, and every window
+  ended in an emergency). In every window the kernel latches the excitation off in the very sample in which
   |θ2| or |θ1| reaches the excitation's hard bound (the excursion grew past what the
   excitation may cause), and the window closes at the next supervision tick.
 - ``"identify"`` (task ``"hanging"``): the pendulum hangs; an arm PD keeps θ1 near 0 while the
@@ -67,10 +70,13 @@ Phases (``phase``):
   ``track`` every sample), bumplessly (its docstring).
 
 Fixed entries (``fixed``, default σ1 and σ6, section 7) and where their values come from
-(``hold``): with ``"first-window"`` (default) the first window of the episode (the hanging
+(``hold``): with ``"first-window"`` the first window of the episode (the hanging
 identification, or the first upright window) estimates all six, and once it converged and
 was accepted the fixed entries are held at *its* estimate, i.e. at values identified on this
-plant, and one more window refines σ2..σ5 with them held; with ``"model"`` they are held at
+plant, and one more window refines σ2..σ5 with them held; ``"best-window"`` (default) is that,
+and a later window whose all-free two-stage fit has a smaller standard error of σ1
+(``two_stage_sigma1_error``) than the held values' window proposes that fit and, accepted,
+becomes their source; with ``"model"`` they are held at
 ``sigma0`` from the start (right when ``sigma0`` was identified on this plant, e.g. handed over
 by a pipeline; wrong when it is the nominal model of a plant that differs, issue 11).
 
@@ -109,7 +115,7 @@ from agents import rls as _rls
 from agents import state_estimator as _state_estimator
 from agents import validate
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
-from agents.credibility import N_STAT, Verdict, accumulate, assess, plausible, window_fit
+from agents.credibility import N_STAT, ST_N, Verdict, accumulate, assess, plausible, window_fit
 from agents.excitation import multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
 from agents.fixed_lqr import Q_PAPER, R_PAPER, design_gain
@@ -288,23 +294,9 @@ def _symmetric(upper: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     return np.triu(m) + np.triu(m, 1).T
 
 
-def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: NDArray[np.int64],
-                  l1: float, g: float) -> NDArray[np.float64] | None:
-    """σ (6,) from the two-stage statistics summed in ``total`` (a sum of rows of ``stats``), or None.
-
-    Stage 1, the pendulum's equation with its acceleration as the output:
-    G2θ2 − P22 = r·[l1/2 (G2θ1 − P23) + g sin θ2] − q·G1θ2 with r = σ3/σ2, q = σ5/σ2, by least
-    squares. The encoder-quantization noise of G2θ2 is then in the output, where it biases
-    nothing; in the joint fit it sits in σ2's column and shrinks σ2, σ3, σ5 together.
-    Stage 2, the arm's equation with θ̈2 replaced from the pendulum's (the arm row then carries no
-    G2θ2 either), linear in σ1, σ3, σ4, σ6 given r, q:
-    i = σ1 G2θ1 + σ3·[P12/r + l1/2 (P13 − P22) − r l1²/4 (G2θ1 − P23) − r l1 g/2 sin θ2
-    + q l1/2 G1θ2] + σ4 G1θ1 + σ6 sgn θ̇1 (all at τf); then σ2 = σ3/r, σ5 = q σ3/r. Entries not
-    in ``free`` keep ``sig``'s values; σ2, σ3, σ5 must be free (else None).
-    """
-    fs = set(int(i) for i in free)
-    if not {1, 2, 4} <= fs:
-        return None
+def _two_stage_normal(total: NDArray[np.float64], l1: float, g: float) -> tuple[float, float, NDArray[np.float64]] | None:
+    """Stage 1 of ``two_stage_fit`` and stage 2's normal equations: (r, q, m), m (5, 5) the Gram
+    matrix of stage 2's columns (σ1, σ3, σ4, σ6) and output i; None if stage 1 is singular or r <= 0."""
     ga = _symmetric(total[N_STAT:N_STAT + N_TS_ARM * N_TS_ARM], N_TS_ARM)
     gp = _symmetric(total[N_STAT + N_TS_ARM * N_TS_ARM:N_STAT + N_TS], N_TS_PEND)
     try:
@@ -325,8 +317,35 @@ def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: ND
     c[6, 2] = 1.0
     c[7, 3] = 1.0
     c[8, 4] = 1.0
-    m = c.T @ ga @ c
-    idx = (0, 2, 3, 5)
+    return float(r), float(q), c.T @ ga @ c
+
+
+_STAGE_TWO = (0, 2, 3, 5)
+"""The σ indices of stage 2's unknowns, in the order of ``_two_stage_normal``'s m."""
+
+
+def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: NDArray[np.int64],
+                  l1: float, g: float) -> NDArray[np.float64] | None:
+    """σ (6,) from the two-stage statistics summed in ``total`` (a sum of rows of ``stats``), or None.
+
+    Stage 1, the pendulum's equation with its acceleration as the output:
+    G2θ2 − P22 = r·[l1/2 (G2θ1 − P23) + g sin θ2] − q·G1θ2 with r = σ3/σ2, q = σ5/σ2, by least
+    squares. The encoder-quantization noise of G2θ2 is then in the output, where it biases
+    nothing; in the joint fit it sits in σ2's column and shrinks σ2, σ3, σ5 together.
+    Stage 2, the arm's equation with θ̈2 replaced from the pendulum's (the arm row then carries no
+    G2θ2 either), linear in σ1, σ3, σ4, σ6 given r, q:
+    i = σ1 G2θ1 + σ3·[P12/r + l1/2 (P13 − P22) − r l1²/4 (G2θ1 − P23) − r l1 g/2 sin θ2
+    + q l1/2 G1θ2] + σ4 G1θ1 + σ6 sgn θ̇1 (all at τf); then σ2 = σ3/r, σ5 = q σ3/r. Entries not
+    in ``free`` keep ``sig``'s values; σ2, σ3, σ5 must be free (else None).
+    """
+    fs = set(int(i) for i in free)
+    if not {1, 2, 4} <= fs:
+        return None
+    normal = _two_stage_normal(total, l1, g)
+    if normal is None:
+        return None
+    r, q, m = normal
+    idx = _STAGE_TWO
     unk = [j for j, i in enumerate(idx) if i in fs]
     known = [j for j, i in enumerate(idx) if i not in fs]
     rhs = m[unk, 4].copy()
@@ -342,6 +361,27 @@ def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: ND
     out[1] = out[2] / r
     out[4] = q * out[2] / r
     return out if np.all(np.isfinite(out)) else None
+
+
+def two_stage_sigma1_error(total: NDArray[np.float64], l1: float, g: float) -> float:
+    """Standard error of σ1 [A s²] in stage 2 of ``two_stage_fit`` with every entry free, on the
+    samples summed in ``total``: √(s²·(MᵀM)⁻¹₁₁), s² the stage's residual power per sample
+    (r, q taken as exact). How well a window determined σ1 (``hold="best-window"``); inf if the
+    fit is singular."""
+    normal = _two_stage_normal(total, l1, g)
+    n = float(total[ST_N])
+    if normal is None or n < 2:
+        return math.inf
+    m = normal[2]
+    a, b = m[:4, :4], m[:4, 4]
+    try:
+        sol = np.linalg.solve(a, b)
+        inv11 = float(np.linalg.solve(a, np.eye(4)[:, 0])[0])
+    except np.linalg.LinAlgError:
+        return math.inf
+    rss = max(float(m[4, 4] - sol @ b), 0.0)
+    se = math.sqrt(rss / n * inv11) if inv11 > 0 else math.inf
+    return se if math.isfinite(se) else math.inf
 
 
 def _entry_points(stamp: str) -> Any:
@@ -617,7 +657,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._reset_one()
 
     def _initial_free(self) -> NDArray[np.int64]:
-        if self.config.hold == "first-window":
+        if self.config.hold in ("first-window", "best-window"):
             return np.arange(6, dtype=np.int64)
         return self._free_held
 
@@ -659,6 +699,8 @@ class SelfTuningLQR(PerEnvAgent):
         c = self.config
         self.rls = self._new_rls(self.prior, self._initial_free())
         self._held = c.hold == "model" or not c.fixed
+        self._hold_se = math.inf  # σ1 standard error of the held values' window (hold="best-window")
+        self._cand_rehold, self._cand_se = False, 0.0
         self.sc[:] = 0.0
         self._hanging = c.task == "hanging"
         self._configure_sc(self._hanging)
@@ -684,6 +726,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._emergency_done = False
         self._confirm = False
         self._confirm_reason = ""
+        self._window_reason = ""
         self._retries = 0
         self._t_retry = -math.inf
         self._t_quiet = 0.0
@@ -947,7 +990,8 @@ class SelfTuningLQR(PerEnvAgent):
                     self._end_estimation(True, f"emergency at |θ2| = {abs(self.estimator.xhat[2]):.3f} rad: {why}",
                                          emergency=True)
                     self._confirm = True
-                    self._confirm_reason = "confirm the emergency redesign"
+                    self._confirm_reason = _CONFIRM_EMERGENCY + (
+                        f" at {c.retry_scale ** self._retries:g} × the excitation" if self._retries else "")
                     return
                 self._stop_excitation()
                 self.events.append({"t": t, "event": "emergency redesign refused", "reason": why})
@@ -1011,6 +1055,7 @@ class SelfTuningLQR(PerEnvAgent):
         self._d_est0 = self._d_ref
         self._emergency_done = False
         self._not_yet_logged = False
+        self._window_reason = reason
         self._set_phase("identify" if self._hanging and self.first_gain is None else "estimate")
         self.events.append({"t": self.time, "event": "estimate", "reason": reason})
 
@@ -1032,6 +1077,11 @@ class SelfTuningLQR(PerEnvAgent):
                 self._confirm = True
                 self._confirm_reason = f"retry {self._retries} at {c.retry_scale ** self._retries:g} × the excitation"
                 self._t_retry = self.time + c.retry_delay - c.settle_time
+        elif emergency and c.emergency_backoff and self._window_reason.startswith(_CONFIRM_EMERGENCY):
+            # the window confirming an emergency redesign ended in one too: the loop under the
+            # new gain could not take the excitation either, so the next confirmation excites
+            # less (as a retry), rather than in full again and again
+            self._retries = min(self._retries + 1, c.retries)
         else:
             self._retries = 0
         if self._hanging and self.first_gain is None:
@@ -1042,10 +1092,18 @@ class SelfTuningLQR(PerEnvAgent):
             self._set_phase("balance")
         self.events.append({"t": self.time, "event": "redesign" if success else "window closed", "reason": why,
                             "gain": self.gain.tolist(), "sigma_hat": self.rls.theta.tolist()})
+        if success and not emergency and self._held and self._cand_rehold:
+            # hold="best-window": this window determined σ1 better than the held values' source
+            self.events.append({"t": self.time, "event": "hold",
+                                "reason": f"σ{[i + 1 for i in c.fixed]} held at this window's estimate (σ1 "
+                                          f"standard error {self._cand_se:.3g} < {self._hold_se:.3g} A s²)",
+                                "sigma_hat": self.rls.theta.tolist()})
+            self._hold_se = self._cand_se
         if success and not emergency and not self._held:
             # the first window of this plant that converged and was accepted (an emergency
             # estimate is rushed): hold the fixed entries at its values from now on
             self._held = True
+            self._hold_se = self._cand_se
             self.rls = self._new_rls(self.rls.theta.copy(), self._free_held)
             sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX] = self.rls.mu, self.rls.lambda_inf, self.rls.trace_max
             self.events.append({"t": self.time, "event": "hold",
@@ -1193,12 +1251,30 @@ class SelfTuningLQR(PerEnvAgent):
         fixed entries at σ̂'s values), which weighs them all alike where the RLS's rising λ
         leaves mostly the last second. An emergency keeps the RLS σ̂ (its window is short), and so
         does the hanging identification: with the upright settings there, its worst σ̂4, σ̂6
-        errors on 20 held-out commissioning plants grew from 11 %, 3 % to 91 %, 41 %."""
+        errors on 20 held-out commissioning plants grew from 11 %, 3 % to 91 %, 41 %.
+
+        With ``hold="best-window"`` and the two-stage candidate, a window with the fixed entries
+        held proposes its all-free fit instead when that fit determines σ1 better (a smaller
+        ``two_stage_sigma1_error``) than the window the held values come from; accepted, it
+        becomes their source (``_end_estimation``). ``_cand_se`` is the σ1 standard error of
+        the proposal's source (0 for one the rule cannot weigh: it is never replaced)."""
+        self._cand_rehold = False
+        self._cand_se = 0.0
         s = self.rls.theta.copy()
         if self.config.candidate == "rls" or emergency or self._hanging:
             return s
         if self.config.candidate == "two-stage" and len(order) >= 2:
-            fit = two_stage_fit(self.stats[order].sum(axis=0), s, self.rls.free, self.l1, self.g)
+            total = self.stats[order].sum(axis=0)
+            if self.config.hold == "best-window" and self.config.fixed:
+                se = two_stage_sigma1_error(total, self.l1, self.g)
+                if not self._held:
+                    self._cand_se = se
+                elif se < self._hold_se:
+                    fit = two_stage_fit(total, s, np.arange(6, dtype=np.int64), self.l1, self.g)
+                    if fit is not None:
+                        self._cand_rehold, self._cand_se = True, se
+                        return fit
+            fit = two_stage_fit(total, s, self.rls.free, self.l1, self.g)
             if fit is not None:
                 return fit
         fit = window_fit(self.stats, order, s, self.rls.free)
@@ -1223,6 +1299,8 @@ class SelfTuningLQR(PerEnvAgent):
         h["trace"].append(self.rls.scal[3])
 
 
+_CONFIRM_EMERGENCY = "confirm the emergency redesign"
+"""Reason (prefix) of the window that follows an emergency redesign."""
 _NOT_YET = "not yet: "
 """Prefix of a refusal that only asks for more data (the window goes on)."""
 

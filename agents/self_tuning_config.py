@@ -24,7 +24,7 @@ from agents.observer import ESTIMATORS, ObserverConfig
 from rip_env.errors import InvalidOptionError
 
 TASKS = ("balance", "hanging")
-HOLDS = ("model", "first-window")
+HOLDS = ("model", "first-window", "best-window")
 REGRESSORS = ("paper", "products")
 DESIGNS = ("continuous", "sampled")
 CANDIDATES = ("rls", "window-ls", "two-stage")
@@ -44,14 +44,20 @@ class SelfTuningConfig:
     """``"balance"`` (start upright) or ``"hanging"`` (start with the downward identification)."""
     fixed: tuple[int, ...] = (0, 5)
     """Indices of σ held fixed in the upright windows (default σ1, σ6, section 7); () frees all."""
-    hold: str = "first-window"
+    hold: str = "best-window"
     """Where the fixed entries' values come from. ``"first-window"``: the first estimation window
     of the episode (the hanging identification, or the first upright window) estimates all six;
     the later windows hold the fixed entries at that window's estimate, i.e. at values
-    identified on *this* plant. ``"model"``: they are held at the model the agent was built
-    with (``sigma0``) from the start; right when ``sigma0`` was identified on this plant (e.g.
-    the hanging estimate handed over by a pipeline), wrong when it is the nominal model of a
-    plant that differs (issue 11)."""
+    identified on *this* plant. ``"best-window"`` (default): as ``"first-window"``, and every
+    later accepted window with the fixed entries held also fits all six on its recent samples;
+    when that fit's standard error of σ1 (``agents.self_tuning.two_stage_sigma1_error``) is
+    smaller than that of the window the held values come from, the window proposes the all-free
+    fit and, accepted, becomes their source (σ1 and σ6 do not change with the extension; σ̂3's
+    error is about 6.5 × the held σ1's, docs/agents.md). Only with ``candidate="two-stage"``
+    (otherwise as ``"first-window"``); a hanging identification's values are never replaced.
+    ``"model"``: they are held at the model the agent was built with (``sigma0``) from the
+    start; right when ``sigma0`` was identified on this plant (e.g. the hanging estimate handed
+    over by a pipeline), wrong when it is the nominal model of a plant that differs (issue 11)."""
     tau_f: float = 0.03
     """Regressor filter time constant τf [s] (Table 3: 0.01-0.03)."""
     pendulum_tau_f: float | None = 0.06
@@ -145,6 +151,12 @@ class SelfTuningConfig:
     excitation amplitude), before the agent keeps its gain until the next trigger."""
     retry_scale: float = 0.5
     """Excitation amplitude factor per retry, in (0, 1]."""
+    emergency_backoff: bool = True
+    """A window confirming an emergency redesign that itself ends in an emergency redesign counts
+    as a retry: the next confirmation excites at ``retry_scale`` × the previous amplitude (down to
+    ``retry_scale ** retries``); an accepted converged window restores the full amplitude. False:
+    every confirmation excites in full (a plant on which the full excitation drives |θ2| past
+    ``emergency_theta2`` under any gain then never closes a window normally)."""
     retry_delay: float = 1.0
     """Wait after a refused or stopped window before the retry [s]."""
     start_estimation: bool = False
@@ -211,6 +223,7 @@ class SelfTuningConfig:
         v.positive("retry_delay", self.retry_delay, "s")
         v.boolean("start_estimation", self.start_estimation)
         v.boolean("auto_redesign", self.auto_redesign)
+        v.boolean("emergency_backoff", self.emergency_backoff)
         if self.min_estimate_time > self.max_estimate_time:
             raise InvalidOptionError(
                 f"min_estimate_time: expected <= max_estimate_time = {self.max_estimate_time!r} s, "

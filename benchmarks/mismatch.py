@@ -42,8 +42,12 @@ from benchmarks.executors import run_local  # noqa: E402
 from benchmarks.families import HELD_OUT_SEED, TUNING_SEED, FamilyMember, family  # noqa: E402
 from rip_env.params import PlantParams  # noqa: E402
 
-_FAST = {"coulomb_sign": "fast"}
-_WINDOW_LS = {"coulomb_sign": "fast", "candidate": "window-ls"}
+_BEFORE = {"hold": "first-window", "emergency_backoff": False}
+"""The hold and the emergency rule of every variant measured before ``best-window-backoff``
+became the default (the defaults then)."""
+_FAST = {**_BEFORE, "coulomb_sign": "fast"}
+_WINDOW_LS = {**_FAST, "candidate": "window-ls"}
+_TWO_STAGE = {"coulomb_sign": "centred", "candidate": "two-stage"}
 
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
@@ -55,22 +59,24 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "tau60": {**_WINDOW_LS, "tau_f": 0.06},
     "pendulum-row-tau-f": {**_FAST, "pendulum_tau_f": None, "candidate": "rls"},
     "rls-candidate": {**_FAST, "candidate": "rls"},
-    "centred-sign": {"coulomb_sign": "centred", "candidate": "window-ls"},
-    "centred-sign-5ms": {"coulomb_sign": "centred", "candidate": "window-ls", "coulomb_half_width": 0.005},
-    "centred-sign-20ms": {"coulomb_sign": "centred", "candidate": "window-ls", "coulomb_half_width": 0.02},
-    "two-stage": {"coulomb_sign": "centred", "candidate": "two-stage"},
+    "centred-sign": {**_BEFORE, "coulomb_sign": "centred", "candidate": "window-ls"},
+    "centred-sign-5ms": {**_BEFORE, "coulomb_sign": "centred", "candidate": "window-ls", "coulomb_half_width": 0.005},
+    "centred-sign-20ms": {**_BEFORE, "coulomb_sign": "centred", "candidate": "window-ls", "coulomb_half_width": 0.02},
+    "two-stage": {**_BEFORE, **_TWO_STAGE},
     "two-stage-fast-sign": {**_FAST, "candidate": "two-stage"},
-    "two-stage-4s": {"coulomb_sign": "centred", "candidate": "two-stage", "min_estimate_time": 4.0,
-                     "recent_time": 4.0},
+    "two-stage-4s": {**_BEFORE, **_TWO_STAGE, "min_estimate_time": 4.0, "recent_time": 4.0},
+    "best-window": {**_TWO_STAGE, "hold": "best-window", "emergency_backoff": False},
+    "backoff": {**_TWO_STAGE, "hold": "first-window", "emergency_backoff": True},
+    "best-window-backoff": {**_TWO_STAGE, "hold": "best-window", "emergency_backoff": True},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
-what ``make_agent("self-tuning")`` builds: since the end of issue 11 the centred Coulomb sign
-and the two-stage candidate, i.e. ``two-stage``. The others spell out every setting they differ
-in from it, so that they keep meaning what the docs' tables measured: ``window-ls`` is the
-default before that (the fast Coulomb sign, the window's least-squares fit as the candidate);
+what ``make_agent("self-tuning")`` builds: today ``best-window-backoff`` (below). The others
+spell out every setting they differ in from it, so that they keep meaning what the docs' tables
+measured: ``window-ls`` is the default before the two-stage fit (the fast Coulomb sign, the
+window's least-squares fit as the candidate);
 ``nominal-fixed`` is ``window-ls`` with σ1, σ6 held at the nominal values all along (the agent
 before issue 11); ``all-free`` estimates all six in every window; ``first-window`` (the
-default's hold, spelled out) estimates all six in the first window and holds σ1, σ6 at that
+hold of all these variants, spelled out) estimates all six in the first window and holds σ1, σ6 at that
 window's values afterwards; ``tau45`` and ``tau60`` have a slower regressor filter (τf = 0.045
 s, the paper's section 6 value, and 0.06 s); ``pendulum-row-tau-f`` is the agent before the
 identification changes of issue 11's upright target: the pendulum row filtered with τf like the
@@ -79,9 +85,14 @@ the RLS σ̂ as the candidate; ``centred-sign`` is ``window-ls`` with the Coulom
 from the centred difference θ1(t + h) − θ1(t − h), h = 10 ms (``coulomb_sign="centred"``),
 ``-5ms`` and ``-20ms`` with h = 5 and 20 ms; ``two-stage`` is ``centred-sign`` with the
 two-stage candidate (``candidate="two-stage"``: σ3/σ2, σ5/σ2 from the pendulum's equation with
-θ̈2 as the output, then the scale from the arm's equation with θ̈2 eliminated), today's default;
-``two-stage-fast-sign`` the same candidate with the fast sign; ``two-stage-4s`` ``two-stage``
-with windows of at least 4 s and the candidate and checks on their last 4 s (2 s by default)."""
+θ̈2 as the output, then the scale from the arm's equation with θ̈2 eliminated), the default
+before ``best-window-backoff``; ``two-stage-fast-sign`` the same candidate with the fast sign;
+``two-stage-4s`` ``two-stage`` with windows of at least 4 s and the candidate and checks on
+their last 4 s (2 s by default); ``best-window`` is ``two-stage`` with ``hold="best-window"``
+(σ1, σ6 re-held at a later window's all-free fit when it determines σ1 better); ``backoff`` is
+``two-stage`` with ``emergency_backoff=True`` (a confirmation window that ends in another
+emergency makes the next one excite at half the amplitude); ``best-window-backoff`` both, the
+default."""
 
 TOL = 0.05
 """Relative tolerance of the σ̂ and gain figures."""

@@ -82,30 +82,32 @@ def test_coulomb_sign_is_validated() -> None:
         SelfTuningConfig(coulomb_half_width=0.0)
 
 
-def test_two_stage_fit_is_unbiased_by_noise_in_the_pendulum_acceleration() -> None:
-    """Synthetic regressor signals that satisfy both equations exactly, then noise on G2θ2 (the
-    quantized pendulum angle's acceleration): the joint least squares shrinks σ2, σ3 together,
-    the two-stage fit (σ3/σ2, σ5/σ2 with G2θ2 as the output, the scale from the arm's equation
-    with θ̈2 eliminated) recovers the truth."""
-    from agents.credibility import N_STAT, accumulate, window_fit
+_L1, _G = 0.435, 9.81
+_TRUTH = np.array([0.12, 0.06, 0.15, 0.04, 0.01, 0.09])
+
+
+def _two_stage_stats(n: int, seed: int, ddth2_noise: float = 0.6, rows: int = 2,
+                     current_noise: float = 0.0) -> np.ndarray:
+    """Statistics (rows, N_STAT + N_TS) of n synthetic samples that satisfy the pendulum's and the
+    arm's equations of ``_TRUTH`` exactly, then noise (``ddth2_noise`` × its spread) on G2θ2 and
+    (``current_noise`` × its spread) on the current."""
+    from agents.credibility import N_STAT, accumulate
     from agents.self_tuning import (
-        C_DDTH1, C_DTH1, C_DTH2, C_I, C_P13, C_P22F, C_P23F, C_PSF, N_CH, N_TS,
-        _accumulate_two_stage, two_stage_fit,
+        C_DDTH1, C_DTH1, C_DTH2, C_I, C_P13, C_P22F, C_P23F, C_PSF, N_CH, N_TS, _accumulate_two_stage,
     )
 
-    l1, g = 0.435, 9.81
-    truth = np.array([0.12, 0.06, 0.15, 0.04, 0.01, 0.09])
+    l1, g, truth = _L1, _G, _TRUTH
     r, q = truth[2] / truth[1], truth[4] / truth[1]
-    rng = np.random.default_rng(3)
-    n = 20000
+    rng = np.random.default_rng(seed)
     ddth1, ps, dth2 = rng.normal(0, 5, n), rng.normal(0, 0.03, n), rng.normal(0, 1.0, n)
     p12, p13, p22, p23 = (rng.normal(0, 0.05, n) for _ in range(4))
     dth1, sgn = rng.normal(0, 1, n), np.sign(rng.normal(size=n))
     ddth2 = p22 + r * (l1 / 2 * (ddth1 - p23) + g * ps) - q * dth2  # the pendulum's equation
     i = (truth[0] * ddth1 + truth[1] * p12 + truth[2] * l1 / 2 * (p13 - ddth2) + truth[3] * dth1
          + truth[5] * sgn)  # the arm's
-    noisy = ddth2 + rng.normal(0, 0.6 * np.std(ddth2), n)
-    stats = np.zeros((2, N_STAT + N_TS))
+    noisy = ddth2 + rng.normal(0, ddth2_noise * np.std(ddth2), n)
+    i = i + rng.normal(0, current_noise * np.std(i), n)
+    stats = np.zeros((rows, N_STAT + N_TS))
     yf, phi, y = np.zeros(N_CH), np.zeros((6, 2)), np.zeros(2)
     for k in range(n):
         yf[C_DDTH1], yf[C_P23F], yf[C_PSF], yf[C_DTH2] = ddth1[k], p23[k], ps[k], dth2[k]
@@ -115,9 +117,22 @@ def test_two_stage_fit_is_unbiased_by_noise_in_the_pendulum_acceleration() -> No
         phi[3, 0], phi[5, 0] = dth1[k], sgn[k]
         phi[1, 1], phi[2, 1], phi[4, 1] = noisy[k] - p22[k], -l1 * (ddth1[k] - p23[k]) / 2 - g * ps[k], dth2[k]
         y[0] = i[k]
-        row = k % 2
+        row = k * rows // n
         accumulate(stats, row, phi, y)
         _accumulate_two_stage(stats, row, yf, phi)
+    return stats
+
+
+def test_two_stage_fit_is_unbiased_by_noise_in_the_pendulum_acceleration() -> None:
+    """Synthetic regressor signals that satisfy both equations exactly, then noise on G2θ2 (the
+    quantized pendulum angle's acceleration): the joint least squares shrinks σ2, σ3 together,
+    the two-stage fit (σ3/σ2, σ5/σ2 with G2θ2 as the output, the scale from the arm's equation
+    with θ̈2 eliminated) recovers the truth."""
+    from agents.credibility import window_fit
+    from agents.self_tuning import two_stage_fit
+
+    l1, g, truth = _L1, _G, _TRUTH
+    stats = _two_stage_stats(20000, 3)
     prior = truth * 1.3
     for free in (np.arange(6), np.array([1, 2, 3, 4])):
         held = prior.copy()
@@ -133,3 +148,45 @@ def test_two_stage_fit_is_unbiased_by_noise_in_the_pendulum_acceleration() -> No
     assert two_stage_fit(stats.sum(axis=0), truth, np.array([0, 2, 3, 4, 5]), l1, g) is None
     with pytest.raises(InvalidOptionError, match=r"candidate: expected one of \['rls', 'window-ls', 'two-stage'\]"):
         SelfTuningConfig(candidate="iv")
+
+
+def test_sigma1_standard_error_follows_the_scatter_of_the_estimate() -> None:
+    """``two_stage_sigma1_error``: about the spread of σ̂1 over independent windows, and half as
+    large with four times the samples (hold="best-window" compares windows by it)."""
+    from agents.self_tuning import two_stage_fit, two_stage_sigma1_error
+
+    free = np.arange(6)
+    est, se = [], []
+    for seed in range(10):
+        stats = _two_stage_stats(3000, seed, current_noise=0.3).sum(axis=0)
+        est.append(two_stage_fit(stats, _TRUTH, free, _L1, _G)[0])
+        se.append(two_stage_sigma1_error(stats, _L1, _G))
+    spread = float(np.std(est, ddof=1))
+    assert 0.5 < float(np.median(se)) / spread < 2.0, (se, spread)
+    big = two_stage_sigma1_error(_two_stage_stats(12000, 0, current_noise=0.3).sum(axis=0), _L1, _G)
+    assert big / se[0] == pytest.approx(0.5, rel=0.2)
+    assert two_stage_sigma1_error(np.zeros_like(stats), _L1, _G) == float("inf")
+
+
+def test_best_window_hold_proposes_the_all_free_fit_of_a_better_window() -> None:
+    """A window with σ1, σ6 held (here at values 3 % and 10 % off) proposes its all-free fit, with
+    σ1 and σ6 from its own data, when it determines σ1 better than the held values' source did;
+    otherwise (or with hold="first-window") the fit with them held."""
+    from agents.self_tuning import SelfTuningLQR
+
+    stats = _two_stage_stats(6000, 1, current_noise=0.1)
+    held = _TRUTH * np.array([0.97, 1.0, 1.0, 1.0, 1.0, 1.1])
+    for hold in ("best-window", "first-window"):
+        agent = SelfTuningLQR(obs_mode="sensors", hold=hold)
+        assert agent.l1 == pytest.approx(_L1) and agent.g == pytest.approx(_G)
+        agent._held = True
+        agent.rls = agent._new_rls(held.copy(), agent._free_held)
+        agent.stats[:2] = stats
+        for hold_se, rehold in ((float("inf"), hold == "best-window"), (0.0, False)):
+            agent._hold_se = hold_se
+            s = agent._candidate([0, 1], emergency=False)
+            assert agent._cand_rehold is rehold
+            if rehold:
+                np.testing.assert_allclose(s[[0, 5]], _TRUTH[[0, 5]], rtol=0.01)
+            else:
+                np.testing.assert_array_equal(s[[0, 5]], held[[0, 5]])

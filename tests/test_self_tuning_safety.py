@@ -39,7 +39,7 @@ def test_issue_example_fails_at_construction() -> None:
         ({"lambda0": 1.5}, r"lambda0: expected a finite number in \(0, 1\], found 1.5"),
         ({"start_estimation": 1}, r"start_estimation: expected True or False, found 1"),
         ({"history_every": 0}, r"history_every: expected an integer >= 1, found 0"),
-        ({"hold": "nominal"}, r"hold: expected one of \['model', 'first-window'\], found 'nominal'"),
+        ({"hold": "nominal"}, r"hold: expected one of \['model', 'first-window', 'best-window'\], found 'nominal'"),
         ({"fixed": (0, 0)}, r"fixed: expected distinct indices"),
         ({"fixed": 3}, r"fixed: expected a tuple of indices"),
         ({"arm_pd": (1.0,)}, r"arm_pd: expected \(kp, kd\)"),
@@ -184,6 +184,53 @@ def test_first_window_holds_the_fixed_entries_at_this_plants_estimate() -> None:
     assert abs(agent.sigma_hat[0] / true[0] - 1) < 0.02  # held at this plant's σ1, not the nominal
     assert abs(agent.sigma_hat[0] / T1[0] - 1) > 0.08
     assert np.all(np.abs(agent.sigma_hat[1:3] / true[1:3] - 1) < 0.03)
+
+
+def _family_episode(index: int, duration: float, **kw: object) -> tuple[SelfTuningLQR, float]:
+    """One episode of ``benchmarks/mismatch.py`` (tuning family member ``index``, realistic
+    sensors, extension step at 3 s, the agent told only ``PlantParams()``): the agent and its
+    worst σ̂2, σ̂3 error at the end (the truth read here, by the test, never by the agent)."""
+    from benchmarks.families import TUNING_SEED, family
+    from benchmarks.scenarios import get_scenario
+
+    m = family(TUNING_SEED, index + 1)[index]
+    env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors", max_episode_steps=10**6)
+    options = get_scenario("nominal").reset_options()
+    options.update({"params": m.params, "extension": m.extension(3.0)})
+    obs, info = env.reset(seed=m.seed, options=options)
+    agent = SelfTuningLQR(obs_mode="sensors", **kw)
+    agent.reset()
+    for _ in range(int(round(duration / 1e-3))):
+        a, _ = agent.predict(obs)
+        obs, _, terminated, _, info = env.step(a)
+        assert not terminated
+    true = np.asarray(info["sigma"])
+    return agent, float(np.max(np.abs(agent.sigma_hat[1:3] / true[1:3] - 1)))
+
+
+def test_best_window_hold_replaces_a_poorly_determined_first_window() -> None:
+    # tuning plant 36: the first accepted window ran at half the excitation (a retry) and its σ̂1 is
+    # 2.4 % low, which the first-window hold carries into σ̂2, σ̂3 (−17 %); the refining window
+    # determines σ1 better and takes over
+    agent, err = _family_episode(36, 20.0)
+    assert err < 0.05, agent.events
+    assert any(e["event"] == "hold" and "standard error" in e["reason"] for e in agent.events)
+    _, err_first = _family_episode(36, 20.0, hold="first-window")
+    assert err_first > 0.10
+
+
+def test_emergency_backoff_lets_a_window_converge() -> None:
+    # tuning plant 71: under the full excitation |θ2| passes 0.10 rad in every window, whatever the
+    # gain; without the backoff every window of the episode ends in an emergency redesign
+    def converged(a: SelfTuningLQR) -> int:
+        return sum(e["event"] == "redesign" and e["reason"].startswith("gate converged") for e in a.events)
+
+    agent, err = _family_episode(71, 16.0)
+    assert converged(agent) >= 1, agent.events
+    assert any(e["reason"] == "confirm the emergency redesign at 0.5 × the excitation" for e in agent.events)
+    before, _ = _family_episode(71, 16.0, emergency_backoff=False)
+    assert converged(before) == 0
+    assert sum("emergency at" in e["reason"] for e in before.events) >= 4
 
 
 def test_model_hold_keeps_the_given_model() -> None:
