@@ -38,6 +38,7 @@ def test_issue_example_fails_at_construction() -> None:
         ({"gate_window": 5}, r"gate_window: expected an integer >= 20, found 5"),
         ({"lambda0": 1.5}, r"lambda0: expected a finite number in \(0, 1\], found 1.5"),
         ({"start_estimation": 1}, r"start_estimation: expected True or False, found 1"),
+        ({"emergency_backoff": 1}, r"emergency_backoff: expected True or False, found 1"),
         ({"history_every": 0}, r"history_every: expected an integer >= 1, found 0"),
         ({"hold": "nominal"}, r"hold: expected one of \['model', 'first-window', 'best-window'\], found 'nominal'"),
         ({"fixed": (0, 0)}, r"fixed: expected distinct indices"),
