@@ -91,12 +91,14 @@ print(json.dumps(out))
 
 _RECORD = """
 _compiled = []
+_n_compiled = [0]
 class _Rec(event.Listener):
     def __init__(self):
         self.depth = 0
         self.t = {}
     def on_start(self, ev):
         self.depth += 1
+        _n_compiled[0] += 1
         self.t[id(ev.data["dispatcher"]), str(ev.data["args"])] = time.perf_counter()
     def on_end(self, ev):
         self.depth -= 1
@@ -107,21 +109,45 @@ event.register("numba:compile", _Rec())
 """
 
 
-def _script(case: str, record: bool) -> str:
+_LLVM = """
+import llvmlite.binding.ffi as _ffi
+_llvm = {}
+_ffi_call = _ffi._lib_fn_wrapper.__call__
+def _ffi_timed(self, *args, **kwargs):
+    t = time.perf_counter()
+    try:
+        return _ffi_call(self, *args, **kwargs)
+    finally:
+        name = getattr(self._cfn, "__name__", "?")
+        _llvm[name] = _llvm.get(name, 0.0) + time.perf_counter() - t
+_ffi._lib_fn_wrapper.__call__ = _ffi_timed
+"""
+
+
+def _script(case: str, record: bool, llvm: bool = False) -> str:
     epilogue = _EPILOGUE
     if record:
-        epilogue += "print(json.dumps({'compiled': _compiled}))\n"
-    return _PRELUDE + (_RECORD if record else "") + _CASES[case] + epilogue
+        epilogue += "print(json.dumps({'compiled': _compiled, 'n_compiled': _n_compiled[0]}))\n"
+    if llvm:
+        epilogue += ("print(json.dumps({'llvm_s': round(sum(_llvm.values()), 2), 'llvm_top': "
+                     "{k: round(v, 2) for k, v in sorted(_llvm.items(), key=lambda kv: -kv[1])[:4]}}))\n")
+    return _PRELUDE + (_RECORD if record else "") + (_LLVM if llvm else "") + _CASES[case] + epilogue
 
 
-def measure(case: str, cache_dir: str, record: bool = False) -> dict[str, Any]:
-    """Run ``case`` in a fresh interpreter with ``NUMBA_CACHE_DIR=cache_dir``; its figures."""
+def measure(case: str, cache_dir: str, record: bool = False, llvm: bool = False) -> dict[str, Any]:
+    """Run ``case`` in a fresh interpreter with ``NUMBA_CACHE_DIR=cache_dir``; its figures.
+
+    ``record``: also the kernels compiled (``compiled``: the top-level ones with their seconds;
+    ``n_compiled``: every compilation, nested ones and numba's own library code included).
+    ``llvm``: also the seconds spent in LLVM (``llvm_s``, and ``llvm_top`` by LLVM entry point:
+    code generation is ``LLVMPY_FinalizeObject``, optimization the pass managers), timed
+    around every llvmlite call, which adds a little to the other figures."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, OPENBLAS_NUM_THREADS="1")
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env.pop("NUMBA_DISABLE_JIT", None)
     t0 = time.perf_counter()
     out = subprocess.run(
-        [sys.executable, "-c", _script(case, record)], env=env, capture_output=True, text=True,
+        [sys.executable, "-c", _script(case, record, llvm)], env=env, capture_output=True, text=True,
         timeout=900, cwd=ROOT,
     )
     if out.returncode != 0:
@@ -167,12 +193,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=1, help="fresh processes per figure (median)")
     parser.add_argument("--case", choices=tuple(TARGETS_S), default=None, help="only this case")
+    parser.add_argument("--llvm", action="store_true",
+                        help="with --case: also the time spent in LLVM, by entry point")
     args = parser.parse_args()
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     if args.case is not None:
         with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
-            print(json.dumps(measure(args.case, cache, record=True), indent=1))
+            print(json.dumps(measure(args.case, cache, record=True, llvm=args.llvm), indent=1))
         return
     from benchmarks.perf import markdown_table
 
