@@ -505,17 +505,21 @@ class RotaryPendulumExtensibleEnv(gym.Env[NDArray[np.float32], NDArray[np.float3
         if self._disturbances is not None:
             self._disturbances.start((m.theta1, m.theta2, m.current, m.extension))
         self._fill_obs(m, 0.0, 0.0)
-        # compile (or load) step's task kernel now, on a scratch observation: with the hardware
-        # backend a first compilation inside step would hold the next command past the
-        # device's watchdog (tests/test_no_midrun_compile.py)
-        evaluate(self._task(), m.theta1, m.theta2, m.theta1, m.theta2, m.current, m.extension, 0.0,
-                 np.empty_like(self._obs))
+        if not self._step_kernel_ready:
+            # compile (or load) step's task kernel at the first reset, on a scratch observation:
+            # with the hardware backend a first compilation inside step would hold the next
+            # command past the device's watchdog (tests/test_no_midrun_compile.py)
+            evaluate(self._task(), m.theta1, m.theta2, m.theta1, m.theta2, m.current, m.extension, 0.0,
+                     np.empty_like(self._obs))
+            self._step_kernel_ready = True
         self._frames = []
         if self.render_mode in ("human", "rgb_array_list"):
             self._render_frame()
         return self._obs.copy(), self._info(m, self._profile.target(0.0))
 
     # ------------------------------------------------------------------ step
+    _step_kernel_ready = False
+    """Whether this env's reset has compiled (or loaded) step's task kernel (see reset)."""
     # Cached per episode: the task configuration (it holds the episode's arm travel) and σ at
     # the last true extension, which stays constant between extension moves.
     _task_cfg_for: PlantParams | None = None
