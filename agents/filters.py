@@ -148,11 +148,11 @@ class FilterBank:
         self.fb[:, 8:] = 0.0
         self.y[:] = 0.0
         if x0 is not None:
-            df2t_steady(self.fb, np.asarray(x0, dtype=np.float64), 0, self.n_channels)
+            df2t_steady(self.fb, np.ascontiguousarray(x0, dtype=np.float64), 0, self.n_channels)
 
     def step(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Filter one sample ``x`` (n_channels,); returns the output array (reused, not a copy)."""
-        df2t_step(self.fb, np.asarray(x, dtype=np.float64), self.y, 0, self.n_channels)
+        df2t_step(self.fb, np.ascontiguousarray(x, dtype=np.float64), self.y, 0, self.n_channels)
         return self.y
 
     def run(self, x: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -78,3 +78,15 @@ def test_bad_time_constant(bad: object) -> None:
 def test_bad_kind() -> None:
     with pytest.raises(InvalidOptionError, match="expected 0, 1 or 2"):
         continuous_filter(3, 0.01)
+
+
+def test_bank_takes_strided_inputs() -> None:
+    # the kernels have explicit C-contiguous signatures: the bank's Python methods make
+    # strided inputs contiguous rather than raising numba's "no matching definition"
+    rows = np.arange(12.0).reshape(2, 6)
+    strided, dense = rows[0, ::2], np.ascontiguousarray(rows[0, ::2])
+    assert not strided.flags.c_contiguous
+    a, b = FilterBank((0, 1, 2), 0.02, DT), FilterBank((0, 1, 2), 0.02, DT)
+    a.reset(strided)
+    b.reset(dense)
+    np.testing.assert_array_equal(a.step(strided), b.step(dense))
