@@ -107,6 +107,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from agents import credibility as _credibility
+from agents.bias_compensation import QuantizationStep, two_stage_noise
 from agents import excitation as _excitation
 from agents import filters as _filters
 from agents import gate as _gate
@@ -294,11 +295,21 @@ def _symmetric(upper: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     return np.triu(m) + np.triu(m, 1).T
 
 
-def _two_stage_normal(total: NDArray[np.float64], l1: float, g: float) -> tuple[float, float, NDArray[np.float64]] | None:
+Noise = tuple[NDArray[np.float64], NDArray[np.float64]]
+"""N·Σ_v of the two-stage Gram matrices (arm (9, 9), pendulum (3, 3)), subtracted before solving
+(``agents.bias_compensation.two_stage_noise``)."""
+
+
+def _two_stage_normal(total: NDArray[np.float64], l1: float, g: float,
+                      noise: Noise | None = None) -> tuple[float, float, NDArray[np.float64]] | None:
     """Stage 1 of ``two_stage_fit`` and stage 2's normal equations: (r, q, m), m (5, 5) the Gram
-    matrix of stage 2's columns (σ1, σ3, σ4, σ6) and output i; None if stage 1 is singular or r <= 0."""
+    matrix of stage 2's columns (σ1, σ3, σ4, σ6) and output i; None if stage 1 is singular or r <= 0.
+    ``noise``: the regressor-noise Gram matrices to subtract (bias compensation), or None."""
     ga = _symmetric(total[N_STAT:N_STAT + N_TS_ARM * N_TS_ARM], N_TS_ARM)
     gp = _symmetric(total[N_STAT + N_TS_ARM * N_TS_ARM:N_STAT + N_TS], N_TS_PEND)
+    if noise is not None:
+        ga = ga - noise[0]
+        gp = gp - noise[1]
     try:
         r, q = np.linalg.solve(gp[1:, 1:], gp[1:, 0])
     except np.linalg.LinAlgError:
@@ -325,7 +336,7 @@ _STAGE_TWO = (0, 2, 3, 5)
 
 
 def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: NDArray[np.int64],
-                  l1: float, g: float) -> NDArray[np.float64] | None:
+                  l1: float, g: float, noise: Noise | None = None) -> NDArray[np.float64] | None:
     """σ (6,) from the two-stage statistics summed in ``total`` (a sum of rows of ``stats``), or None.
 
     Stage 1, the pendulum's equation with its acceleration as the output:
@@ -336,12 +347,14 @@ def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: ND
     G2θ2 either), linear in σ1, σ3, σ4, σ6 given r, q:
     i = σ1 G2θ1 + σ3·[P12/r + l1/2 (P13 − P22) − r l1²/4 (G2θ1 − P23) − r l1 g/2 sin θ2
     + q l1/2 G1θ2] + σ4 G1θ1 + σ6 sgn θ̇1 (all at τf); then σ2 = σ3/r, σ5 = q σ3/r. Entries not
-    in ``free`` keep ``sig``'s values; σ2, σ3, σ5 must be free (else None).
+    in ``free`` keep ``sig``'s values; σ2, σ3, σ5 must be free (else None). ``noise``: N·Σ_v of
+    the encoder-quantization noise, subtracted from both stages' Gram matrices (bias-compensated
+    least squares, ``agents.bias_compensation``), or None.
     """
     fs = set(int(i) for i in free)
     if not {1, 2, 4} <= fs:
         return None
-    normal = _two_stage_normal(total, l1, g)
+    normal = _two_stage_normal(total, l1, g, noise)
     if normal is None:
         return None
     r, q, m = normal
@@ -363,12 +376,12 @@ def two_stage_fit(total: NDArray[np.float64], sig: NDArray[np.float64], free: ND
     return out if np.all(np.isfinite(out)) else None
 
 
-def two_stage_sigma1_error(total: NDArray[np.float64], l1: float, g: float) -> float:
+def two_stage_sigma1_error(total: NDArray[np.float64], l1: float, g: float, noise: Noise | None = None) -> float:
     """Standard error of σ1 [A s²] in stage 2 of ``two_stage_fit`` with every entry free, on the
     samples summed in ``total``: √(s²·(MᵀM)⁻¹₁₁), s² the stage's residual power per sample
     (r, q taken as exact). How well a window determined σ1 (``hold="best-window"``); inf if the
-    fit is singular."""
-    normal = _two_stage_normal(total, l1, g)
+    fit is singular. ``noise`` as in ``two_stage_fit``."""
+    normal = _two_stage_normal(total, l1, g, noise)
     n = float(total[ST_N])
     if normal is None or n < 2:
         return math.inf
@@ -631,6 +644,8 @@ class SelfTuningLQR(PerEnvAgent):
         # quantization noise does not matter): one τf for both rows, as the paper
         self._fb_upright = packed_bank(REG_KINDS, regressor_taus(cfg.tau_f, tau_p, cfg.tau_s), self.control_dt)
         self._fb_hanging = packed_bank(REG_KINDS, regressor_taus(cfg.tau_f, cfg.tau_f, cfg.tau_s), self.control_dt)
+        self._tau_p = tau_p
+        self._qstep = QuantizationStep() if cfg.bias_compensation else None
         self.fb = self._fb_upright.copy()
         self.io = np.zeros((2, N_CH))
         self.delay = max(1, int(round(3.0 * cfg.tau_s / self.control_dt)))
@@ -705,6 +720,8 @@ class SelfTuningLQR(PerEnvAgent):
         self._held = c.hold == "model" or not c.fixed
         self._hold_se = math.inf  # σ1 standard error of the held values' window (hold="best-window")
         self._cand_rehold, self._cand_se = False, 0.0
+        if self._qstep is not None:
+            self._qstep.reset()
         self.sc[:] = 0.0
         self._hanging = c.task == "hanging"
         self._configure_sc(self._hanging)
@@ -799,6 +816,8 @@ class SelfTuningLQR(PerEnvAgent):
 
     def _step_one(self, o: NDArray[np.float64]) -> float:
         th1, th2, d, held = self._measure(o)
+        if self._qstep is not None:
+            self._qstep.update(th1, th2)
         sc = self.sc
         sc[S_HOLD] = 1.0 if held else 0.0
         if self._k == 0:
@@ -1269,20 +1288,30 @@ class SelfTuningLQR(PerEnvAgent):
             return s
         if self.config.candidate == "two-stage" and len(order) >= 2:
             total = self.stats[order].sum(axis=0)
+            noise = self._regressor_noise(float(total[ST_N]))
             if self.config.hold == "best-window" and self.config.fixed:
-                se = two_stage_sigma1_error(total, self.l1, self.g)
+                se = two_stage_sigma1_error(total, self.l1, self.g, noise)
                 if not self._held:
                     self._cand_se = se
                 elif se < self._hold_se:
-                    fit = two_stage_fit(total, s, np.arange(6, dtype=np.int64), self.l1, self.g)
+                    fit = two_stage_fit(total, s, np.arange(6, dtype=np.int64), self.l1, self.g, noise)
                     if fit is not None:
                         self._cand_rehold, self._cand_se = True, se
                         return fit
-            fit = two_stage_fit(total, s, self.rls.free, self.l1, self.g)
+            fit = two_stage_fit(total, s, self.rls.free, self.l1, self.g, noise)
             if fit is not None:
                 return fit
         fit = window_fit(self.stats, order, s, self.rls.free)
         return s if fit is None else fit
+
+    def _regressor_noise(self, n: float) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """N·Σ_v of the two-stage Gram matrices for ``n`` samples (``bias_compensation``), from the
+        encoder steps seen in the data (``QuantizationStep``); None when off or the regressor is
+        the paper's."""
+        if self._qstep is None or self.config.regressor != "products":
+            return None
+        q1, q2 = self._qstep.steps
+        return two_stage_noise(n, q1, q2, self.config.tau_f, self._tau_p, self.control_dt, self.l1)
 
     # ------------------------------------------------------------------ history
     def _record(self, u: float, d: float) -> None:

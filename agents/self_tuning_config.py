@@ -104,6 +104,12 @@ class SelfTuningConfig:
     equation with its acceleration as the output for σ3/σ2 and σ5/σ2, then the arm's equation with
     θ̈2 eliminated for the scale; ``agents.self_tuning.two_stage_fit``; with the "products"
     regressor, else as "window-ls"). An emergency redesign always takes the RLS σ̂."""
+    bias_compensation: bool = False
+    """Bias-compensated least squares in the two-stage candidate (``agents.bias_compensation``):
+    subtract the encoder-quantization noise's share N·Σ_v (white, q²/12 per sample, through the
+    G1, G2 filters) from the Gram matrices before solving, q per encoder the smallest non-zero
+    change of its reading seen (one count; about 0 with noise-free sensors). Only with
+    ``candidate="two-stage"`` and the "products" regressor."""
     p0: float = 1e2
     """Initial RLS covariance p0·I at each window."""
     lambda0: float = 0.98
@@ -224,6 +230,12 @@ class SelfTuningConfig:
         v.boolean("start_estimation", self.start_estimation)
         v.boolean("auto_redesign", self.auto_redesign)
         v.boolean("emergency_backoff", self.emergency_backoff)
+        v.boolean("bias_compensation", self.bias_compensation)
+        if self.bias_compensation and (self.candidate != "two-stage" or self.regressor != "products"):
+            raise InvalidOptionError(
+                "bias_compensation: expected candidate='two-stage' and regressor='products' (it corrects the "
+                f"two-stage fit), found candidate={self.candidate!r}, regressor={self.regressor!r}"
+            )
         if self.min_estimate_time > self.max_estimate_time:
             raise InvalidOptionError(
                 f"min_estimate_time: expected <= max_estimate_time = {self.max_estimate_time!r} s, "

@@ -68,6 +68,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "best-window": {**_TWO_STAGE, "hold": "best-window", "emergency_backoff": False},
     "backoff": {**_TWO_STAGE, "hold": "first-window", "emergency_backoff": True},
     "best-window-backoff": {**_TWO_STAGE, "hold": "best-window", "emergency_backoff": True},
+    "bcls": {"bias_compensation": True},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
 what ``make_agent("self-tuning")`` builds: today ``best-window-backoff`` (below). The others

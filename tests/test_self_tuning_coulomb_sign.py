@@ -87,10 +87,11 @@ _TRUTH = np.array([0.12, 0.06, 0.15, 0.04, 0.01, 0.09])
 
 
 def _two_stage_stats(n: int, seed: int, ddth2_noise: float = 0.6, rows: int = 2,
-                     current_noise: float = 0.0) -> np.ndarray:
+                     current_noise: float = 0.0, ddth1_noise: float = 0.0) -> np.ndarray:
     """Statistics (rows, N_STAT + N_TS) of n synthetic samples that satisfy the pendulum's and the
-    arm's equations of ``_TRUTH`` exactly, then noise (``ddth2_noise`` × its spread) on G2θ2 and
-    (``current_noise`` × its spread) on the current."""
+    arm's equations of ``_TRUTH`` exactly, then noise (``ddth2_noise`` × its spread) on G2θ2,
+    (``current_noise`` × its spread) on the current and white noise of standard deviation
+    ``ddth1_noise`` [rad/s²] on G2θ1 (in both rows: errors in variables)."""
     from agents.credibility import N_STAT, accumulate
     from agents.self_tuning import (
         C_DDTH1, C_DTH1, C_DTH2, C_I, C_P13, C_P22F, C_P23F, C_PSF, N_CH, N_TS, _accumulate_two_stage,
@@ -107,6 +108,7 @@ def _two_stage_stats(n: int, seed: int, ddth2_noise: float = 0.6, rows: int = 2,
          + truth[5] * sgn)  # the arm's
     noisy = ddth2 + rng.normal(0, ddth2_noise * np.std(ddth2), n)
     i = i + rng.normal(0, current_noise * np.std(i), n)
+    ddth1 = ddth1 + rng.normal(0, ddth1_noise, n) if ddth1_noise > 0 else ddth1
     stats = np.zeros((rows, N_STAT + N_TS))
     yf, phi, y = np.zeros(N_CH), np.zeros((6, 2)), np.zeros(2)
     for k in range(n):
