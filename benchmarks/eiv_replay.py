@@ -12,6 +12,9 @@ matrix, N·Σ_v, three ways: the white quantization model (q²/12 through the fi
 true columns), and VᵀV with the cross terms (which gives back the true-angle fit). The truth
 is read here for the diagnosis only; no agent reads it.
 
+``--two-stage``: the agent's own all-free two-stage fit on its last statistics of those runs
+(realistic and noise-free), plain and compensated.
+
 ``--windows I ...``: the upright-start mismatch episodes of tuning plants I (``benchmarks/
 mismatch.py``, variant ``bcls``); at every all-free two-stage fit the agent evaluates, the fit
 with and without the bias compensation, as errors [%] of σ̂1 and σ̂3 (distinct fits only).
@@ -23,6 +26,7 @@ import argparse
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.signal
@@ -44,11 +48,13 @@ SKIP = 500
 """Samples left out at the start (the filters' transient)."""
 
 
-def record(tau: float, steps: int = 10000) -> dict[str, NDArray[np.float64]]:
-    """Measured θ1, θ2 [rad], command u [A], true state x (steps, 4) at each observation, true σ."""
+def record(tau: float, steps: int = 10000, sensors: str = "realistic") -> dict[str, Any]:
+    """Measured θ1, θ2 [rad], command u [A], true state x (steps, 4) at each observation, true σ,
+    and the agent (``bias_compensation=True``, which changes nothing of the RLS run)."""
     agent = SelfTuningLQR(obs_mode="sensors", tau_f=tau, pendulum_tau_f=None, fixed=(), hold="model",
-                          prior=0.5 * T1, start_estimation=True, auto_redesign=False, excitation=FULL_EXCITATION)
-    env = _env("realistic")
+                          prior=0.5 * T1, start_estimation=True, auto_redesign=False, excitation=FULL_EXCITATION,
+                          bias_compensation=True)
+    env = _env(sensors)
     obs, info = env.reset(seed=0, options={"state": [0.0, 0.0, 0.0, 0.0]})
     agent.reset()
     m = np.zeros((steps, 2))
@@ -62,10 +68,24 @@ def record(tau: float, steps: int = 10000) -> dict[str, NDArray[np.float64]]:
         obs, _, _, _, info = env.step(a)
         state = np.asarray(info["state"], dtype=np.float64)[:4]
     return {"m": m, "u": u, "x": x, "sigma": np.asarray(info["sigma"], dtype=np.float64),
-            "rls": np.asarray(agent.sigma_hat, dtype=np.float64)}
+            "rls": np.asarray(agent.sigma_hat, dtype=np.float64), "agent": agent}
 
 
-def replay(rec: dict[str, NDArray[np.float64]], tau: float) -> dict[str, NDArray[np.float64]]:
+def two_stage(rec: dict[str, Any]) -> dict[str, NDArray[np.float64]]:
+    """σ̂ errors [%] of the agent's all-free two-stage fit on its last statistics (the recent 2 s),
+    plain and bias-compensated."""
+    agent, true = rec["agent"], rec["sigma"]
+    total = agent.stats.sum(axis=0)
+    free = np.arange(6, dtype=np.int64)
+    noise = agent._regressor_noise(float(total[ST_N]))
+    out = {}
+    for name, nz in (("two-stage, last 2 s", None), ("two-stage, last 2 s, compensated", noise)):
+        fit = two_stage_fit(total, agent.sigma_hat, free, agent.l1, agent.g, nz)
+        out[name] = np.full(6, np.nan) if fit is None else 100 * (fit - true) / true
+    return out
+
+
+def replay(rec: dict[str, Any], tau: float) -> dict[str, NDArray[np.float64]]:
     """σ̂ errors [%] of the offline fits (module docstring) and the G2[e] variance ratios."""
     filt = [discrete_filter(k, tau, DT) for k in range(3)]
 
@@ -163,6 +183,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--tau", type=float, nargs="+", default=[0.01, 0.02, 0.03], help="τf [s]")
     ap.add_argument("--windows", type=int, nargs="+", default=None, help="tuning plants (indices)")
+    ap.add_argument("--two-stage", action="store_true",
+                    help="the agent's two-stage fit on Table 3's runs (realistic and ideal), plain and compensated")
     args = ap.parse_args(argv)
     if args.windows is not None:
         for i in args.windows:
@@ -178,6 +200,13 @@ def main(argv: list[str] | None = None) -> None:
                 print(f"  n {n:5.0f}  plain σ1 {e[0]:+6.2f} σ3 {e[1]:+7.2f}   compensated σ1 {e[2]:+6.2f} σ3 {e[3]:+7.2f}")
         return
     for tau in args.tau:
+        if args.two_stage:
+            for sensors in ("realistic", "ideal"):
+                rec = record(tau, sensors=sensors)
+                print(f"\nτf = {tau} s, {sensors}: σ̂ error [%] (σ1 .. σ6); q found {rec['agent']._qstep.steps}")
+                for name, v in two_stage(rec).items():
+                    print(f"  {name:42s} " + " ".join(f"{x:+7.2f}" for x in v))
+            continue
         print(f"\nτf = {tau} s: σ̂ error [%] (σ1 .. σ6)")
         for name, v in replay(record(tau), tau).items():
             print(f"  {name:42s} " + " ".join(f"{x:+7.2f}" for x in v))
