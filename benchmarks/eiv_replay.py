@@ -28,6 +28,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import scipy.signal
 from numpy.typing import NDArray
@@ -144,6 +145,10 @@ def replay(rec: dict[str, Any], tau: float) -> dict[str, NDArray[np.float64]]:
     }
 
 
+Fit = tuple[float, NDArray[np.float64], NDArray[np.float64]]
+"""(n samples, plain σ̂ (6,), compensated σ̂ (6,)) of one logged all-free two-stage fit."""
+
+
 class _Logged(SelfTuningLQR):
     """The agent of variant ``bcls``, logging every all-free two-stage fit with and without the
     compensation (``fits``: (n samples, plain σ̂ (6,), compensated σ̂ (6,)))."""
@@ -160,17 +165,16 @@ class _Logged(SelfTuningLQR):
         return super()._candidate(order, emergency)
 
 
-def windows(index: int, duration: float = 30.0, at: float = 3.0) -> tuple[NDArray[np.float64], list[tuple[float, NDArray[np.float64], NDArray[np.float64]]]]:
+def windows(index: int, duration: float = 30.0, at: float = 3.0) -> tuple[NDArray[np.float64], list[Fit]]:
     """True σ at the end and the logged fits of tuning plant ``index`` (``benchmarks/mismatch.py``'s episode)."""
     m = family(TUNING_SEED, index + 1)[index]
     n = int(round(duration / DT))
-    env = __import__("gymnasium").make(ENV_ID, obs_mode="sensors", control_dt=DT, max_episode_steps=n,
-                                       episode_seconds=None, task="balance")
+    env = gym.make(ENV_ID, obs_mode="sensors", control_dt=DT, max_episode_steps=n,
+                   episode_seconds=None, task="balance")
     options = get_scenario("nominal").reset_options()
     options.update({"params": m.params, "extension": m.extension(at)})
     obs, info = env.reset(seed=m.seed, options=options)
     agent = _Logged(obs_mode="sensors", control_dt=DT, bias_compensation=True)
-    agent.fits = []
     agent.reset()
     for _ in range(n):
         obs, _, term, trunc, info = env.step(agent.predict(obs)[0])
@@ -197,7 +201,8 @@ def main(argv: list[str] | None = None) -> None:
                     continue
                 seen.add(key)
                 e = [100 * (v[j] / true[j] - 1) for v in (plain, comp) for j in (0, 2)]
-                print(f"  n {n:5.0f}  plain σ1 {e[0]:+6.2f} σ3 {e[1]:+7.2f}   compensated σ1 {e[2]:+6.2f} σ3 {e[3]:+7.2f}")
+                print(f"  n {n:5.0f}  plain σ1 {e[0]:+6.2f} σ3 {e[1]:+7.2f}   "
+                      f"compensated σ1 {e[2]:+6.2f} σ3 {e[3]:+7.2f}")
         return
     for tau in args.tau:
         if args.two_stage:
