@@ -175,7 +175,7 @@ def windows(index: int, duration: float = 30.0, at: float = 3.0) -> tuple[NDArra
     options.update({"params": m.params, "extension": m.extension(at)})
     obs, info = env.reset(seed=m.seed, options=options)
     agent = _Logged(obs_mode="sensors", control_dt=DT, bias_compensation=True)
-    agent.fits = []  # after the constructor, which resets the agent's attributes
+    agent.fits = []
     agent.reset()
     for _ in range(n):
         obs, _, term, trunc, info = env.step(agent.predict(obs)[0])
