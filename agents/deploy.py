@@ -125,7 +125,9 @@ def deploy(
     from agents.registry import make_agent
     from rip_env.hardware import protocol as P
 
-    agent = make_agent(agent_name, obs_mode=obs_mode, control_dt=control_dt, **(agent_kwargs or {}))
+    # the task goes to the agent too: make_agent("self-tuning", task="swingup") is the pipeline,
+    # without it the balance agent would meet a hanging pendulum
+    agent = make_agent(agent_name, obs_mode=obs_mode, control_dt=control_dt, task=task, **(agent_kwargs or {}))
     warm_up(agent, obs_mode, task, control_dt)
     steps_max = int(math.ceil(seconds / control_dt)) + 1000
     kwargs = dict(backend_kwargs or {})

@@ -344,3 +344,23 @@ def test_bad_plant_file_exits_2_without_a_traceback(tmp_path: Path) -> None:
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and "PlantParams.torque_constant: expected > 0" in p.stderr
+
+
+def test_deploy_builds_the_agent_for_its_task(monkeypatch: pytest.MonkeyPatch) -> None:
+    # deploy --task swingup must run the pipeline (make_agent's task), not the balance agent
+    import agents.registry
+    from agents.deploy import deploy
+
+    seen: dict[str, object] = {}
+
+    class _Built(Exception):
+        pass
+
+    def fake(name: str, **kwargs: object) -> None:
+        seen.update(kwargs, name=name)
+        raise _Built
+
+    monkeypatch.setattr(agents.registry, "make_agent", fake)
+    with pytest.raises(_Built):
+        deploy("self-tuning", "socket://127.0.0.1:9", 1.0, task="swingup")
+    assert seen["name"] == "self-tuning" and seen["task"] == "swingup"
