@@ -29,7 +29,7 @@ from agents.observer import N_OX, OX_ACTIVE, ObserverDesign, observer_predict, s
 from agents.state_estimator import StateEstimator, estimator_step
 from agents.swingup import EV_MISSED, EV_NONE
 from rip_env.errors import InvalidOptionError
-from rip_env.jitcache import source_stamp
+from rip_env.jitcache import in_memory, source_stamp
 
 # Configuration vector: [F (4), i_max A, miss_theta2 rad]; state: [event].
 B_GAIN, B_IMAX, B_MISS = 0, 4, 5
@@ -139,11 +139,12 @@ class BalanceStage:
         self.ox = np.zeros(N_OX)
         validate.real("switch_angle", switch_angle, lo=0.0, lo_open=True, hi=math.pi, unit="rad")
         self.switch = float(switch_angle)
-        # compile (or load) the kernel now, on a scratch estimator, rather than at the first
-        # balance sample of a running loop (tests/test_no_midrun_compile.py)
-        st, ox = self.st.copy(), self.ox.copy()
-        self.step(StateEstimator(), 0.0, 0.0)
-        self.st[:], self.ox[:] = st, ox
+        if not in_memory(kalman_balance_step if observer is not None else balance_step):
+            # compile (or load) the kernel now, on a scratch estimator, rather than at the first
+            # balance sample of a running loop (tests/test_no_midrun_compile.py); only once
+            st, ox = self.st.copy(), self.ox.copy()
+            self.step(StateEstimator(), 0.0, 0.0)
+            self.st[:], self.ox[:] = st, ox
 
     @property
     def gain(self) -> NDArray[np.float64]:

@@ -74,7 +74,7 @@ from agents import filters, state_estimator, validate
 from agents.state_estimator import StateEstimator, estimator_step
 from rip_env import params as params_module
 from rip_env.errors import InvalidOptionError, InvalidParameterError
-from rip_env.jitcache import source_stamp
+from rip_env.jitcache import in_memory, source_stamp
 from rip_env.params import (
     K_G, K_L1, K_S1, K_S4, K_S5, K_S6, K_S20, K_S21, K_S22, K_S30, K_S31, K_STROKE, N_COEFFS,
     PlantParams, kernel_coefficients,
@@ -363,10 +363,12 @@ class SwingUpStage:
         self.model = m.copy()
         self.cfg = config.vector(self.model, i_max)
         self.st = np.zeros(N_STATE)
-        # compile (or load) the kernel now, on a scratch estimator, rather than at the first
-        # swing-up sample of a running loop (tests/test_no_midrun_compile.py)
-        self.step(StateEstimator(), 0.0, math.pi, 0.0)
-        self.st[:] = 0.0
+        if not in_memory(swingup_step):
+            # compile (or load) the kernel now, on a scratch estimator, rather than at the first
+            # swing-up sample of a running loop (tests/test_no_midrun_compile.py); only once: a
+            # scratch estimator's filter design costs milliseconds
+            self.step(StateEstimator(), 0.0, math.pi, 0.0)
+            self.st[:] = 0.0
 
     def reset(self) -> None:
         """Forget the last sample's event and energy."""

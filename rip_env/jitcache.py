@@ -65,6 +65,14 @@ def stamped_modules(stamp: str) -> tuple[str, ...]:
     return _stamped.get(stamp, ())
 
 
+def in_memory(kernel: Any) -> bool:
+    """Whether this process holds a compiled version of ``kernel`` (compiled here or loaded
+    from numba's cache; always True without JIT). Code that builds objects inside a running
+    control loop calls a kernel once on scratch data only when this is False, so that the warm
+    call costs nothing after the first (tests/test_no_midrun_compile.py)."""
+    return bool(getattr(kernel, "signatures", True))
+
+
 def _is_ours(dispatcher: Any) -> bool:
     """A disk-cached kernel of our packages (a kernel without ``cache=True`` compiles in every
     process, a small one in well under a second: no notice for those)."""

@@ -423,3 +423,22 @@ def test_phase_table_matches_the_docs() -> None:
     from tests.docs_tables import phase_table
 
     assert phase_table("Swing-up and catch") == TRANSITIONS
+
+
+def test_stages_warm_their_kernels_only_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    # a stage built inside a running loop (the pipeline's swing-up, from the hanging estimate)
+    # must not build a scratch estimator again: its filter design costs milliseconds
+    import agents.balance_stage as bs
+    import agents.swingup as su
+
+    su.SwingUpStage(model_coefficients(PlantParams()), 10.0)
+    bs.BalanceStage(np.array([-1.0, -1.5, 36.0, 6.6]), 10.0)
+
+    def fail(*args: Any, **kwargs: Any) -> None:
+        pytest.fail("a scratch StateEstimator was built for a kernel already in memory")
+
+    monkeypatch.setattr(su, "StateEstimator", fail)
+    monkeypatch.setattr(bs, "StateEstimator", fail)
+    stage = su.SwingUpStage(model_coefficients(PlantParams()), 10.0)
+    bs.BalanceStage(np.array([-1.0, -1.5, 36.0, 6.6]), 10.0)
+    assert stage.event == 0 and stage.energy == 0.0
