@@ -24,6 +24,7 @@ import functools
 import math
 
 import numpy as np
+import scipy.signal
 from numpy.typing import NDArray
 
 from agents.filters import discrete_filter
@@ -42,14 +43,8 @@ def noise_gains(tau: float, dt: float) -> tuple[float, float, float]:
     h = []
     for kind in (1, 2):
         b, a = discrete_filter(kind, tau, dt)
-        h.append(_lfilter(b, a, imp))
+        h.append(np.asarray(scipy.signal.lfilter(b, a, imp), dtype=np.float64))
     return float(h[0] @ h[0]), float(h[1] @ h[1]), float(h[0] @ h[1])
-
-
-def _lfilter(b: NDArray[np.float64], a: NDArray[np.float64], x: NDArray[np.float64]) -> NDArray[np.float64]:
-    import scipy.signal
-
-    return np.asarray(scipy.signal.lfilter(b, a, x), dtype=np.float64)
 
 
 def two_stage_noise(n: float, q1: float, q2: float, tau_f: float, tau_p: float, dt: float,

@@ -440,7 +440,6 @@ def _care_checked(
     r: NDArray[np.float64], method: str,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.complex128]]:
     n = a.shape[0]
-    g = b @ np.linalg.solve(r, b.T)
     if method == "eigen":
         # the self-tuning agent's redesign kernel: one compilation serves both (a cold start
         # compiles it here, not at the first redesign in a running loop)
@@ -463,6 +462,7 @@ def _care_checked(
             )
         raise_for_status(status)
     elif method == "schur":
+        g = b @ np.linalg.solve(r, b.T)
         h = np.block([[a, -g], [-q, -a.T]])
         hn = float(np.abs(h).max())
         ev = np.linalg.eigvals(h)

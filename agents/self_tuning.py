@@ -107,7 +107,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from agents import credibility as _credibility
-from agents.bias_compensation import QuantizationStep, two_stage_noise
 from agents import excitation as _excitation
 from agents import filters as _filters
 from agents import gate as _gate
@@ -116,6 +115,7 @@ from agents import rls as _rls
 from agents import state_estimator as _state_estimator
 from agents import validate
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
+from agents.bias_compensation import QuantizationStep, two_stage_noise
 from agents.credibility import N_STAT, ST_N, Verdict, accumulate, assess, plausible, window_fit
 from agents.excitation import multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
