@@ -44,7 +44,9 @@ Phases (``phase``):
 - ``"estimate"``: excitation on, RLS on (P reset to p0·I, λ to λ0, σ̂ kept as the prior), gate
   on. When the gate has converged (after at least ``min_estimate_time``), the window's
   candidate (``candidate``: by default the two-stage fit on its recent samples,
-  ``two_stage_fit``; the least-squares fit on them; or the RLS σ̂) must be credible on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
+  ``two_stage_fit``, whose arm row takes only the samples where the centred sgn θ̇1 has kept
+  its value for ``coulomb_guard`` (0.09 s: a resting or reversing arm's friction is not
+  σ6 sgn θ̇1); the least-squares fit on them; or the RLS σ̂) must be credible on the window's data (``agents.credibility``: plausible, explains the filtered current, beats
   the model in use on the recent samples, the two half-window fits agree, and the new gain
   keeps a stability margin on σ̂ and on both half fits). Then F is replaced and the excitation
   fades out → ``"balance"``. If the halves do not agree yet the window goes on; any other
@@ -142,9 +144,9 @@ and still be taken as the nearest end by ``enter_balance``."""
     S_TH1S, S_TH1H, S_TH2S, S_TH2H, S_ESTIMATE, S_HANGING, S_REF2, S_KP, S_KD, S_MU,
     S_LAMINF, S_TRACEMAX, S_GATE_EVERY, S_GATE_TOL, S_EWMA,
     S_INIT, S_TH1_PREV, S_SGN, S_U_PREV, S_ERR2, S_Y2, S_EXC, S_UFB, S_RLS_OK, S_HOLD,
-    S_PRODUCTS, S_STEP, S_DELAY, S_SEG, S_STOPPED, S_SIGNH,
-) = range(40)
-N_SC = 40
+    S_PRODUCTS, S_STEP, S_DELAY, S_SEG, S_STOPPED, S_SIGNH, S_RUNMIN, S_RUN,
+) = range(42)
+N_SC = 42
 
 # ---- channels of the regressor filter bank
 C_TH1, C_DTH1, C_DDTH1, C_TH2, C_DTH2, C_DDTH2, C_I, C_SGN = range(8)
@@ -260,29 +262,36 @@ def _products(x: NDArray[np.float64], w1: float, b1: float, w2: float, b2: float
 
 
 N_TS_ARM, N_TS_PEND = 9, 3
-N_TS = N_TS_ARM * N_TS_ARM + N_TS_PEND * N_TS_PEND
+N_TS = N_TS_ARM * N_TS_ARM + N_TS_PEND * N_TS_PEND + 1
 """Columns of the two-stage statistics after the ``N_STAT`` credibility ones: the Gram matrices
-of the arm row's base signals (9) and of the pendulum row's (3), ``_accumulate_two_stage``."""
+of the arm row's base signals (9) and of the pendulum row's (3), then the number of samples in
+the arm row's (``TS_N_ARM``), ``_accumulate_two_stage``."""
+TS_N_ARM = N_STAT + N_TS - 1
+"""Column of the two-stage statistics counting the samples of the arm row's Gram matrix (those
+the Coulomb guard let in, ``SelfTuningConfig.coulomb_guard``)."""
 
 
 @numba.njit(cache=True, nogil=True)
 def _accumulate_two_stage(stats: NDArray[np.float64], row: int, yf: NDArray[np.float64],
-                          phi: NDArray[np.float64]) -> None:
-    """Add one sample's Gram matrices of the two-stage fit (``two_stage_fit``) to ``stats[row]``.
+                          phi: NDArray[np.float64], arm: bool) -> None:
+    """Add one sample's Gram matrices of the two-stage fit (``two_stage_fit``) to ``stats[row]``;
+    the arm row's only where ``arm`` (the Coulomb guard let the sample in).
 
     Arm row, τf: a = [G2θ1, P23, sin θ2, G1θ2, P12, P13 − P22, G1θ1, sgn θ̇1, i] (P22, P23, sin θ2
     of the τf channels); pendulum row, τp: p = [G2θ2 − P22, l1/2 (G2θ1 − P23) + g sin θ2, −G1θ2]
     (from Φ's second column; upper triangle only).
     """
     o = N_STAT
-    a0, a1, a2 = yf[C_DDTH1], yf[C_P23F], yf[C_PSF]
-    a3, a4, a5 = yf[C_DTH2], phi[1, 0], yf[C_P13] - yf[C_P22F]
-    a6, a7, a8 = yf[C_DTH1], phi[5, 0], yf[C_I]
-    a = (a0, a1, a2, a3, a4, a5, a6, a7, a8)
-    for i in range(N_TS_ARM):
-        ai = a[i]
-        for j in range(i, N_TS_ARM):
-            stats[row, o + i * N_TS_ARM + j] += ai * a[j]
+    if arm:
+        a0, a1, a2 = yf[C_DDTH1], yf[C_P23F], yf[C_PSF]
+        a3, a4, a5 = yf[C_DTH2], phi[1, 0], yf[C_P13] - yf[C_P22F]
+        a6, a7, a8 = yf[C_DTH1], phi[5, 0], yf[C_I]
+        a = (a0, a1, a2, a3, a4, a5, a6, a7, a8)
+        for i in range(N_TS_ARM):
+            ai = a[i]
+            for j in range(i, N_TS_ARM):
+                stats[row, o + i * N_TS_ARM + j] += ai * a[j]
+        stats[row, TS_N_ARM] += 1.0
     p = (phi[1, 1], -phi[2, 1], -phi[4, 1])
     o += N_TS_ARM * N_TS_ARM
     for i in range(N_TS_PEND):
@@ -306,7 +315,7 @@ def _two_stage_normal(total: NDArray[np.float64], l1: float, g: float,
     matrix of stage 2's columns (σ1, σ3, σ4, σ6) and output i; None if stage 1 is singular or r <= 0.
     ``noise``: the regressor-noise Gram matrices to subtract (bias compensation), or None."""
     ga = _symmetric(total[N_STAT:N_STAT + N_TS_ARM * N_TS_ARM], N_TS_ARM)
-    gp = _symmetric(total[N_STAT + N_TS_ARM * N_TS_ARM:N_STAT + N_TS], N_TS_PEND)
+    gp = _symmetric(total[N_STAT + N_TS_ARM * N_TS_ARM:TS_N_ARM], N_TS_PEND)
     if noise is not None:
         ga = ga - noise[0]
         gp = gp - noise[1]
@@ -382,7 +391,7 @@ def two_stage_sigma1_error(total: NDArray[np.float64], l1: float, g: float, nois
     (r, q taken as exact). How well a window determined σ1 (``hold="best-window"``); inf if the
     fit is singular. ``noise`` as in ``two_stage_fit``."""
     normal = _two_stage_normal(total, l1, g, noise)
-    n = float(total[ST_N])
+    n = float(total[TS_N_ARM])
     if normal is None or n < 2:
         return math.inf
     m = normal[2]
@@ -542,6 +551,14 @@ def _entry_points(stamp: str) -> Any:
                           dline[fast, DL_FAST + 3], dline[old, C_F_DTH1])
                 dd = th1 - dline[(step + nd - 2 * h) % nd, DL_TH1]
                 x[C_PSGN] = 1.0 if dd > 0.0 else (-1.0 if dd < 0.0 else 0.0)
+                # samples the sign has kept its value for, signed (0 while the arm rests)
+                run = sc[S_RUN]
+                if dd > 0.0:
+                    sc[S_RUN] = run + 1.0 if run > 0.0 else 1.0
+                elif dd < 0.0:
+                    sc[S_RUN] = run - 1.0 if run < 0.0 else -1.0
+                else:
+                    sc[S_RUN] = 0.0
             df2t_step(fb, x, yf, N_LINEAR, N_CH)
             for k in range(C_F_DTH1):
                 yf[k] = dline[old, k]
@@ -558,7 +575,7 @@ def _entry_points(stamp: str) -> Any:
             if status == 0:
                 accumulate(stats, int(sc[S_SEG]), phi, yv)
                 if stats.shape[1] > N_STAT and products and not hanging:
-                    _accumulate_two_stage(stats, int(sc[S_SEG]), yf, phi)
+                    _accumulate_two_stage(stats, int(sc[S_SEG]), yf, phi, abs(sc[S_RUN]) >= sc[S_RUNMIN])
         else:
             # prediction error of the current model, for the re-tuning trigger
             for j in range(2):
@@ -713,6 +730,7 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_PRODUCTS] = 1.0 if c.regressor == "products" else 0.0
         sc[S_SIGNH] = self._sign_h
         sc[S_DELAY] = self.delay
+        sc[S_RUNMIN] = round(c.coulomb_guard / self.control_dt) if self._sign_h else 0.0
 
     def _reset_one(self) -> None:
         c = self.config
@@ -1288,7 +1306,7 @@ class SelfTuningLQR(PerEnvAgent):
             return s
         if self.config.candidate == "two-stage" and len(order) >= 2:
             total = self.stats[order].sum(axis=0)
-            noise = self._regressor_noise(float(total[ST_N]))
+            noise = self._regressor_noise(total)
             if self.config.hold == "best-window" and self.config.fixed:
                 se = two_stage_sigma1_error(total, self.l1, self.g, noise)
                 if not self._held:
@@ -1304,14 +1322,17 @@ class SelfTuningLQR(PerEnvAgent):
         fit = window_fit(self.stats, order, s, self.rls.free)
         return s if fit is None else fit
 
-    def _regressor_noise(self, n: float) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
-        """N·Σ_v of the two-stage Gram matrices for ``n`` samples (``bias_compensation``), from the
-        encoder steps seen in the data (``QuantizationStep``); None when off or the regressor is
-        the paper's."""
+    def _regressor_noise(self, total: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """N·Σ_v of the two-stage Gram matrices for the samples summed in ``total`` (the arm row's
+        and the pendulum row's counts; ``bias_compensation``), from the encoder steps seen in the
+        data (``QuantizationStep``); None when off or the regressor is the paper's."""
         if self._qstep is None or self.config.regressor != "products":
             return None
         q1, q2 = self._qstep.steps
-        return two_stage_noise(n, q1, q2, self.config.tau_f, self._tau_p, self.control_dt, self.l1)
+        c = self.config
+        arm = two_stage_noise(float(total[TS_N_ARM]), q1, q2, c.tau_f, self._tau_p, self.control_dt, self.l1)[0]
+        pendulum = two_stage_noise(float(total[ST_N]), q1, q2, c.tau_f, self._tau_p, self.control_dt, self.l1)[1]
+        return arm, pendulum
 
     # ------------------------------------------------------------------ history
     def _record(self, u: float, d: float) -> None:

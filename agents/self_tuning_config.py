@@ -92,6 +92,14 @@ class SelfTuningConfig:
     agents.md, "σ̂2, σ̂3 on the upright start"). Only with ``regressor="products"``."""
     coulomb_half_width: float = 0.01
     """h of ``coulomb_sign="centred"`` [s] (rounded to samples, at least 3τs/T + 1)."""
+    coulomb_guard: float = 0.09
+    """With ``coulomb_sign="centred"``: the two-stage candidate's arm-row fit takes only the
+    samples whose centred sgn θ̇1 has kept its (non-zero) value for at least this long [s]
+    (rounded to samples; 0: every sample, the agent before this option). Where the arm rests or
+    reverses, the Coulomb term is not σ6·sgn θ̇1 (a resting arm's friction takes any value in
+    [−σ6, σ6]; the sign lags at a reversal), and the regressor's τf filters carry that error
+    for a few τf. The default, 3τf of the default τf, was picked on the tuning family
+    (``benchmarks/mismatch.py --variants guard30,…,guard200``; docs/agents.md)."""
     excitation: ExcitationConfig = field(default_factory=ExcitationConfig)
     """Excitation of the upright windows."""
     hanging_excitation: ExcitationConfig = field(default_factory=_hanging_excitation)
@@ -212,7 +220,7 @@ class SelfTuningConfig:
                      "extension_threshold", "excite_speed_max", "coulomb_half_width", "emergency_theta2", "quiet_theta2", "settle_band",
                      "settle_time", "settle_max"):
             v.positive(name, getattr(self, name))
-        for name in ("emergency_min_time", "error_min_power", "nominal_extension"):
+        for name in ("emergency_min_time", "error_min_power", "nominal_extension", "coulomb_guard"):
             v.non_negative(name, getattr(self, name))
         v.real("lambda0", self.lambda0, lo=0.0, hi=1.0, lo_open=True)
         v.real("mu", self.mu, lo=0.0, hi=1.0, lo_open=True)

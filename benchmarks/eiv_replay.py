@@ -78,7 +78,7 @@ def two_stage(rec: dict[str, Any]) -> dict[str, NDArray[np.float64]]:
     agent, true = rec["agent"], rec["sigma"]
     total = agent.stats.sum(axis=0)
     free = np.arange(6, dtype=np.int64)
-    noise = agent._regressor_noise(float(total[ST_N]))
+    noise = agent._regressor_noise(total)
     out = {}
     for name, nz in (("two-stage, last 2 s", None), ("two-stage, last 2 s, compensated", noise)):
         fit = two_stage_fit(total, agent.sigma_hat, free, agent.l1, agent.g, nz)
@@ -159,7 +159,7 @@ class _Logged(SelfTuningLQR):
             free = np.arange(6, dtype=np.int64)
             s = self.rls.theta
             plain = two_stage_fit(total, s, free, self.l1, self.g)
-            comp = two_stage_fit(total, s, free, self.l1, self.g, self._regressor_noise(float(total[ST_N])))
+            comp = two_stage_fit(total, s, free, self.l1, self.g, self._regressor_noise(total))
             if plain is not None and comp is not None:
                 self.fits.append((float(total[ST_N]), plain, comp))
         return super()._candidate(order, emergency)

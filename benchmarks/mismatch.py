@@ -17,7 +17,8 @@ agent. The agents are told only ``PlantParams()``. Figures per self-tuning varia
 Variants (``VARIANTS``) are agent configurations (keyword arguments of ``SelfTuningLQR``) so
 that the options of holding σ1, σ6 can be compared on the same plants. Rollouts go through
 ``benchmarks.episode.run_episode`` and ``benchmarks.executors.run_local``. ``--json PATH``
-writes every episode's figures.
+writes every episode's figures; ``--events`` prints the agent's events of each plant instead
+(``event_log``: why windows opened, closed, were refused or held, with each σ̂'s error).
 """
 
 from __future__ import annotations
@@ -69,6 +70,12 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "backoff": {**_TWO_STAGE, "hold": "first-window", "emergency_backoff": True},
     "best-window-backoff": {**_TWO_STAGE, "hold": "best-window", "emergency_backoff": True},
     "bcls": {"bias_compensation": True},
+    "no-guard": {"coulomb_guard": 0.0},
+    "guard30": {"coulomb_guard": 0.03},
+    "guard60": {"coulomb_guard": 0.06},
+    "guard120": {"coulomb_guard": 0.12},
+    "guard150": {"coulomb_guard": 0.15},
+    "guard200": {"coulomb_guard": 0.2},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
 what ``make_agent("self-tuning")`` builds: today ``best-window-backoff`` (below). The others
@@ -151,6 +158,40 @@ def summarize(rows: list[dict[str, Any]], variants: list[str]) -> str:
     return "\n".join(lines)
 
 
+def event_log(member: FamilyMember, variant: str, duration: float, at: float) -> str:
+    """The agent's events (``SelfTuningLQR.events``) in ``member``'s episode of ``variant``, run in
+    this process as ``specs_for`` specifies it, each σ̂ with its error against the true σ at the
+    end of the episode (meaningful once the extension has reached its final length)."""
+    import gymnasium as gym
+
+    from agents.registry import make_agent
+    from benchmarks.scenarios import get_scenario
+    from rip_env import ENV_ID
+
+    n = int(round(duration / 1e-3))
+    env = gym.make(ENV_ID, obs_mode="sensors", control_dt=1e-3, max_episode_steps=n, episode_seconds=None)
+    options = get_scenario("nominal").reset_options()
+    options.update({"params": member.params, "extension": member.extension(at)})
+    obs, info = env.reset(seed=member.seed, options=options)
+    agent = make_agent("self-tuning", **VARIANTS[variant])
+    agent.reset()
+    up = True
+    for _ in range(n):
+        obs, _, terminated, truncated, info = env.step(agent.predict(obs)[0])
+        if terminated or truncated:
+            up = not terminated
+            break
+    truth = np.asarray(info["sigma"], dtype=np.float64)  # the harness's, never the agent's
+    lines = [f"plant {member.index} ({variant}): {'up' if up else 'fell'} at {info['time']:.2f} s; "
+             f"factors {', '.join(f'{k} {v:.2f}' for k, v in member.factors.items())}; length {member.length:.3f} m"]
+    for e in agent.events:
+        err = ""
+        if "sigma_hat" in e:
+            err = "  σ̂ err [%]: " + " ".join(f"{v:+.1f}" for v in 100 * (np.array(e["sigma_hat"]) - truth) / truth)
+        lines.append(f"{e['t']:7.2f} s  {e['event']}: {e.get('reason', '')}{err}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> str:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--family", choices=("tuning", "held-out"), default="tuning")
@@ -162,6 +203,8 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--at", type=float, default=3.0, help="time of the extension step [s]")
     ap.add_argument("--workers", type=int, default=2, help="local processes (at most 2 here)")
     ap.add_argument("--json", default=None, help="write every episode's figures to this file")
+    ap.add_argument("--events", action="store_true",
+                    help="print each plant's self-tuning events instead (in this process, no fixed-lqr, no table)")
     args = ap.parse_args(argv)
     variants = [v for v in args.variants.split(",") if v]
     unknown = [v for v in variants if v not in VARIANTS]
@@ -172,6 +215,10 @@ def main(argv: list[str] | None = None) -> str:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     seed = TUNING_SEED if args.family == "tuning" else HELD_OUT_SEED
     members = family(seed, args.first + args.n)[args.first:]
+    if args.events:
+        text = "\n\n".join(event_log(m, v, args.duration, args.at) for m in members for v in variants)
+        print(text)
+        return text
     specs = specs_for(members, variants, args.duration, args.at)
     t0 = time.perf_counter()
     results = run_local(specs, workers=args.workers)

@@ -11,7 +11,8 @@ from scipy.signal import lfilter
 
 from agents.bias_compensation import QuantizationStep, noise_gains, two_stage_noise
 from agents.filters import discrete_filter
-from agents.self_tuning import SelfTuningLQR, two_stage_fit
+from agents.credibility import ST_N
+from agents.self_tuning import TS_N_ARM, SelfTuningLQR, two_stage_fit
 from agents.self_tuning_config import SelfTuningConfig
 from rip_env.errors import InvalidOptionError
 from tests.test_self_tuning_coulomb_sign import _G, _L1, _TRUTH, _two_stage_stats
@@ -95,13 +96,21 @@ def test_the_agent_finds_the_step_and_the_option_is_validated() -> None:
         for _ in range(300):
             obs, *_ = env.step(agent.predict(obs)[0])
         q1, q2 = agent._qstep.steps
-        noise = agent._regressor_noise(1000.0)
+        total = np.zeros(agent.stats.shape[1])
+        total[ST_N], total[TS_N_ARM] = 1000.0, 1000.0
+        noise = agent._regressor_noise(total)
         assert noise is not None
+        # N·Σ_v: the arm row's with the samples the Coulomb guard let in, the pendulum row's with all
+        total[TS_N_ARM] = 500.0
+        half = agent._regressor_noise(total)
+        assert half is not None
+        np.testing.assert_allclose(half[0], 0.5 * noise[0], rtol=1e-12)
+        np.testing.assert_array_equal(half[1], noise[1])
         if sensors == "realistic":  # one count of the 4096-count encoders
             assert q1 == pytest.approx(count, rel=1e-3) and q2 == pytest.approx(count, rel=1e-3)
         else:  # noise-free: a step far below a count, Σ_v below 1e-4 of the realistic one
             assert 0 < q1 < 0.01 * count and 0 < q2 < 0.01 * count
-    assert SelfTuningLQR(obs_mode="sensors")._regressor_noise(1000.0) is None  # off by default
+    assert SelfTuningLQR(obs_mode="sensors")._regressor_noise(total) is None  # off by default
     with pytest.raises(InvalidOptionError, match="bias_compensation"):
         SelfTuningConfig(bias_compensation="yes")
     with pytest.raises(InvalidOptionError, match="bias_compensation: expected candidate='two-stage'"):

@@ -121,7 +121,7 @@ def _two_stage_stats(n: int, seed: int, ddth2_noise: float = 0.6, rows: int = 2,
         y[0] = i[k]
         row = k * rows // n
         accumulate(stats, row, phi, y)
-        _accumulate_two_stage(stats, row, yf, phi)
+        _accumulate_two_stage(stats, row, yf, phi, True)
     return stats
 
 
@@ -192,3 +192,49 @@ def test_best_window_hold_proposes_the_all_free_fit_of_a_better_window() -> None
                 np.testing.assert_allclose(s[[0, 5]], _TRUTH[[0, 5]], rtol=0.01)
             else:
                 np.testing.assert_array_equal(s[[0, 5]], held[[0, 5]])
+
+
+def _guarded_counts(th1: NDArray[np.float64], guard: float) -> tuple[NDArray[np.float64], ...]:
+    """Per sample of a window kept open on row 0 of the statistics: the kernel's signed run of
+    the centred sign (``S_RUN``), the samples counted in the credibility statistics and in the
+    two-stage arm row's (``TS_N_ARM``)."""
+    from agents.credibility import ST_N
+    from agents.self_tuning import S_RUN, TS_N_ARM
+
+    agent = SelfTuningLQR(obs_mode="sensors", start_estimation=True, auto_redesign=False, coulomb_guard=guard)
+    agent.reset()
+    agent._advance_segment = lambda elapsed: None  # one statistics row for the whole run
+    run, n, n_arm = (np.zeros(th1.size) for _ in range(3))
+    for k in range(th1.size):
+        agent.predict(np.array([th1[k], 0.0, 0.0, 0.0], dtype=np.float32))
+        run[k], n[k], n_arm[k] = agent.sc[S_RUN], agent.stats[0, ST_N], agent.stats[0, TS_N_ARM]
+    return run, n, n_arm
+
+
+def test_coulomb_guard_leaves_resting_and_reversing_samples_out_of_the_arm_row() -> None:
+    """``coulomb_guard``: the two-stage arm row takes a sample only when the centred sign has kept
+    its non-zero value for ``coulomb_guard`` s; the count follows an independent computation of
+    that run on an arm that rests 150 ms at every reversal; 0 takes every sample."""
+    t = np.arange(3000) * DT
+    phase = np.clip(np.sin(2 * np.pi * 1.5 * t) * 1.25, -1.0, 1.0)  # flat tops: the arm rests
+    th1 = (Q * np.round(0.04 * phase / Q)).astype(np.float32).astype(np.float64)
+    h, m = 10, 90  # the default half width; coulomb_guard = 0.09 s = 90 samples
+    sign = np.sign(th1 - np.concatenate((np.full(2 * h, th1[0]), th1[:-2 * h])))
+    ref = np.zeros(th1.size)
+    for k in range(1, th1.size):
+        s, r = sign[k], ref[k - 1]
+        ref[k] = 0.0 if s == 0 else (r + s if np.sign(r) == s else s)
+    run, n, n_arm = _guarded_counts(th1, 0.09)
+    np.testing.assert_array_equal(run, ref)
+    dn, dn_arm = np.diff(n), np.diff(n_arm)
+    assert dn.sum() > 2500  # the window accumulated (nearly) every sample
+    np.testing.assert_array_equal(dn_arm, dn * (np.abs(ref[1:]) >= m))
+    assert 0.2 < 1 - dn_arm.sum() / dn.sum() < 0.8  # the rests and reversals are left out
+    _, n0, n_arm0 = _guarded_counts(th1, 0.0)
+    np.testing.assert_array_equal(n_arm0, n0)
+
+
+def test_coulomb_guard_is_validated() -> None:
+    assert SelfTuningConfig().coulomb_guard == 0.09
+    with pytest.raises(InvalidOptionError, match="coulomb_guard"):
+        SelfTuningConfig(coulomb_guard=-0.01)

@@ -212,26 +212,37 @@ def _family_episode(index: int, duration: float, **kw: object) -> tuple[SelfTuni
 def test_best_window_hold_replaces_a_poorly_determined_first_window() -> None:
     # tuning plant 36: the first accepted window ran at half the excitation (a retry) and its σ̂1 is
     # 2.4 % low, which the first-window hold carries into σ̂2, σ̂3 (−17 %); the refining window
-    # determines σ1 better and takes over
-    agent, err = _family_episode(36, 20.0)
+    # determines σ1 better and takes over (the episodes of the agent before the Coulomb guard,
+    # which changes the windows' data and so which window is accepted when)
+    agent, err = _family_episode(36, 20.0, coulomb_guard=0.0)
     assert err < 0.05, agent.events
     assert any(e["event"] == "hold" and "standard error" in e["reason"] for e in agent.events)
-    _, err_first = _family_episode(36, 20.0, hold="first-window")
+    _, err_first = _family_episode(36, 20.0, hold="first-window", coulomb_guard=0.0)
     assert err_first > 0.10
 
 
 def test_emergency_backoff_lets_a_window_converge() -> None:
     # tuning plant 71: under the full excitation |θ2| passes 0.10 rad in every window, whatever the
-    # gain; without the backoff every window of the episode ends in an emergency redesign
+    # gain; without the backoff every window of the episode ends in an emergency redesign (the
+    # episodes of the agent before the Coulomb guard, as above)
     def converged(a: SelfTuningLQR) -> int:
         return sum(e["event"] == "redesign" and e["reason"].startswith("gate converged") for e in a.events)
 
-    agent, err = _family_episode(71, 16.0)
+    agent, err = _family_episode(71, 16.0, coulomb_guard=0.0)
     assert converged(agent) >= 1, agent.events
     assert any(e["reason"] == "confirm the emergency redesign at 0.5 × the excitation" for e in agent.events)
-    before, _ = _family_episode(71, 16.0, emergency_backoff=False)
+    before, _ = _family_episode(71, 16.0, emergency_backoff=False, coulomb_guard=0.0)
     assert converged(before) == 0
     assert sum("emergency at" in e["reason"] for e in before.events) >= 4
+
+
+def test_coulomb_guard_removes_the_scale_error_of_a_high_friction_plant() -> None:
+    # tuning plant 90 (arm Coulomb friction ×1.93): the resting and reversing arm's samples in the
+    # arm row make the held σ̂6 high and σ̂2, σ̂3 low together; the guard leaves them out
+    agent, err = _family_episode(90, 30.0)
+    assert err < 0.03, agent.events
+    _, err_unguarded = _family_episode(90, 30.0, coulomb_guard=0.0)
+    assert err_unguarded > 0.05
 
 
 def test_model_hold_keeps_the_given_model() -> None:
