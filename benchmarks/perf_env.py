@@ -15,7 +15,12 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 - full step / physics: the vector env's step against that physics floor, both timed
   alternately in this process (target >= 0.5).
 - cost growth: µs per vector step and env-steps/s for N = 1, 16, 256, 1024, 4096, 16384, with
-  ``CartPoleVectorEnv`` at the same N (target ratio >= 1.0 at each N).
+  ``CartPoleVectorEnv`` at the same N (target ratio >= 1.0 at each N). Both autoreset, so each
+  step's cost includes its share of resets: under the constant push of the baseline about 9.5 %
+  of CartPole's envs end an episode per step (ours, zero current from upright, about 0.1 %).
+  ``ratio_alternating`` is the ratio against a second CartPole pushed right and left in turn
+  (about 2.5 % per step, ``_vector_rate_alternating``), whose steps are 10-20 % cheaper at
+  large N.
 - threads: ``parallel=True`` against one thread at N = 4096 and 16384, timed alternately.
 - cold start (``benchmarks/cold_start.py``): fresh interpreters with an empty numba cache
   (``NUMBA_CACHE_DIR`` a new temporary folder): first single-env step, first vector step,
@@ -111,6 +116,24 @@ def _vector_rate(env: Any, steps: int, action: np.ndarray) -> Callable[[], float
     return timed
 
 
+def _vector_rate_alternating(env: Any, steps: int, action: np.ndarray) -> Callable[[], float]:
+    """``_vector_rate`` with the action alternating between ``action`` and 0 every step (for
+    CartPole: push right, push left, which keeps the pole up longer, so its envs reset about
+    4 × less often than under a constant push)."""
+    zero = np.zeros_like(action)
+    env.reset(seed=0)
+    for k in range(3):
+        env.step(action if k % 2 == 0 else zero)
+
+    def timed() -> float:
+        t0 = time.perf_counter()
+        for k in range(steps):
+            env.step(action if k % 2 == 0 else zero)
+        return steps * env.num_envs / (time.perf_counter() - t0)
+
+    return timed
+
+
 def _cartpole(n: int) -> tuple[Any, np.ndarray]:
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
@@ -135,6 +158,12 @@ def _row(name: str, value: float | None, unit: str, **extra: Any) -> dict[str, A
         row["load_avg"] = round(os.getloadavg()[0], 1)
     return row
 
+
+MIN_TIMED_STEPS = 20
+"""Fewest vector steps in one timed repeat of the growth and thread rows. With 5 (before
+2026-12-24, 13:30 UTC) a ``--quick`` repeat at 4096 or 16384 envs lasted 1-4 ms and the
+ratios against CartPole came out 10-20 % lower than those of the full run of the same hour
+(0.97 / 0.81 against 1.19 / 1.03)."""
 
 SECTIONS = ("single", "vector", "growth", "threads", "cold", "anchors")
 """Groups of rows ``run`` can be limited to: the single env, the vector env at 1024 with the
@@ -257,17 +286,21 @@ def _growth_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
     """µs per vector step against CartPoleVectorEnv for N in ``GROWTH_N``."""
     rows: list[dict[str, Any]] = []
     for n in GROWTH_N:
-        steps = max(5, (20_000 if quick else 200_000) // n)
+        steps = max(MIN_TIMED_STEPS, (20_000 if quick else 200_000) // n)
         env, act = _ours(n)
         cp_env, cp_act = _cartpole(n)
-        ours_n, cp_n = _median_rates(
-            _vector_rate(env, steps, act), _vector_rate(cp_env, steps, cp_act), repeats
+        cp_alt_env, _ = _cartpole(n)
+        ours_n, cp_n, cp_alt_n = _medians(
+            (_vector_rate(env, steps, act), _vector_rate(cp_env, steps, cp_act),
+             _vector_rate_alternating(cp_alt_env, steps, cp_act)), repeats
         )
         rows.append(_row(
             f"growth: vector env N={n}", 1e6 * n / ours_n, "us/step",
             env_steps_per_s=round(ours_n), cartpole_us_per_step=round(1e6 * n / cp_n, 1),
             baseline=f"CartPoleVectorEnv({n})", baseline_value=cp_n, ratio=ours_n / cp_n,
             target=">= 1.0",
+            cartpole_alternating_us_per_step=round(1e6 * n / cp_alt_n, 1),
+            ratio_alternating=round(ours_n / cp_alt_n, 3),
         ))
         env.close()
     return rows
@@ -279,7 +312,7 @@ def _thread_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
 
     rows: list[dict[str, Any]] = []
     for n in THREAD_N:
-        steps = max(5, (20_000 if quick else 100_000) // n)
+        steps = max(MIN_TIMED_STEPS, (20_000 if quick else 100_000) // n)
         env, act = _ours(n)
         par_env, par_act = _ours(n, parallel=True)
         par_n, one_n = _median_rates(
