@@ -19,7 +19,7 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
   step's cost includes its share of resets: under the constant push of the baseline about 9.5 %
   of CartPole's envs end an episode per step (ours, zero current from upright, about 0.1 %).
   ``ratio_alternating`` is the ratio against a second CartPole pushed right and left in turn
-  (about 2.5 % per step, ``_vector_rate_alternating``), whose steps are 10-20 % cheaper at
+  (about 2.5 % per step, ``_vector_rate``), whose steps are 10-20 % cheaper at
   large N.
 - threads: ``parallel=True`` against one thread at N = 4096 and 16384, timed alternately.
 - cold start (``benchmarks/cold_start.py``): fresh interpreters with an empty numba cache
@@ -59,6 +59,11 @@ ENV_ID = "RotaryPendulumExtensible-v0"
 GROWTH_N = (1, 16, 256, 1024, 4096, 16384)
 THREAD_N = (4096, 16384)
 VECTOR_N = 1024
+MIN_TIMED_STEPS = 20
+"""Fewest vector steps in one timed repeat of the growth and thread rows. With 5 (before
+2026-12-24, 13:30 UTC) a ``--quick`` repeat at 4096 or 16384 envs lasted 1-4 ms and the
+ratios against CartPole came out 10-20 % lower than those of the full run of the same hour
+(0.97 / 0.81 against 1.19 / 1.03)."""
 ANCHOR_N_QUICK = (16, 1024, 4096, 16384)
 """The anchors' N with ``quick`` (``GROWTH_N`` otherwise): the issue's 1024 and 4096, the ends."""
 ENVPOOL_THREADS = 1
@@ -102,33 +107,18 @@ def _single_rate(env: Any, steps: int) -> Callable[[], float]:
     return timed
 
 
-def _vector_rate(env: Any, steps: int, action: np.ndarray) -> Callable[[], float]:
-    env.reset(seed=0)
-    for _ in range(3):
-        env.step(action)
-
-    def timed() -> float:
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            env.step(action)
-        return steps * env.num_envs / (time.perf_counter() - t0)
-
-    return timed
-
-
-def _vector_rate_alternating(env: Any, steps: int, action: np.ndarray) -> Callable[[], float]:
-    """``_vector_rate`` with the action alternating between ``action`` and 0 every step (for
-    CartPole: push right, push left, which keeps the pole up longer, so its envs reset about
-    4 × less often than under a constant push)."""
-    zero = np.zeros_like(action)
+def _vector_rate(env: Any, steps: int, *actions: np.ndarray) -> Callable[[], float]:
+    """A timer of ``steps`` vector steps (env-steps/s), the actions taken in turn, one per step
+    (one action: always that one; for CartPole ``a, 0 * a``: pushed right and left in turn,
+    which keeps the pole up longer, so its envs reset about 4 × less often)."""
     env.reset(seed=0)
     for k in range(3):
-        env.step(action if k % 2 == 0 else zero)
+        env.step(actions[k % len(actions)])
 
     def timed() -> float:
         t0 = time.perf_counter()
         for k in range(steps):
-            env.step(action if k % 2 == 0 else zero)
+            env.step(actions[k % len(actions)])
         return steps * env.num_envs / (time.perf_counter() - t0)
 
     return timed
@@ -158,12 +148,6 @@ def _row(name: str, value: float | None, unit: str, **extra: Any) -> dict[str, A
         row["load_avg"] = round(os.getloadavg()[0], 1)
     return row
 
-
-MIN_TIMED_STEPS = 20
-"""Fewest vector steps in one timed repeat of the growth and thread rows. With 5 (before
-2026-12-24, 13:30 UTC) a ``--quick`` repeat at 4096 or 16384 envs lasted 1-4 ms and the
-ratios against CartPole came out 10-20 % lower than those of the full run of the same hour
-(0.97 / 0.81 against 1.19 / 1.03)."""
 
 SECTIONS = ("single", "vector", "growth", "threads", "cold", "anchors")
 """Groups of rows ``run`` can be limited to: the single env, the vector env at 1024 with the
@@ -292,7 +276,7 @@ def _growth_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
         cp_alt_env, _ = _cartpole(n)
         ours_n, cp_n, cp_alt_n = _medians(
             (_vector_rate(env, steps, act), _vector_rate(cp_env, steps, cp_act),
-             _vector_rate_alternating(cp_alt_env, steps, cp_act)), repeats
+             _vector_rate(cp_alt_env, steps, cp_act, 0 * cp_act)), repeats
         )
         rows.append(_row(
             f"growth: vector env N={n}", 1e6 * n / ours_n, "us/step",
