@@ -58,6 +58,32 @@ def discrete_filter(kind: int, tau: float, dt: float) -> tuple[NDArray[np.float6
     return b / a[0], a / a[0]
 
 
+_TUSTIN_NUMERATORS = (
+    np.array([1.0, 3.0, 3.0, 1.0]),    # (1 + z⁻¹)³
+    np.array([1.0, 1.0, -1.0, -1.0]),  # (1 − z⁻¹)(1 + z⁻¹)²
+    np.array([1.0, -1.0, -1.0, 1.0]),  # (1 − z⁻¹)²(1 + z⁻¹)
+)
+
+
+def tustin_filter(kind: int, tau: float, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``discrete_filter`` in closed form: with s = (2/T)(1 − z⁻¹)/(1 + z⁻¹) and c = 2τ/T,
+    G_kind = (2/T)^kind (1 − z⁻¹)^kind (1 + z⁻¹)^(3−kind) / ((1 + c) + (1 − c) z⁻¹)³.
+
+    A few µs where ``scipy.signal.bilinear`` takes about 0.4 ms per channel, equal to it within
+    1e-15 (tests/test_filters.py), not bit for bit; for a bank rebuilt inside a running control
+    loop (``packed_bank(..., closed_form=True)``), while construction keeps ``discrete_filter``.
+    """
+    _check_tau(tau)
+    _check_dt(dt)
+    if kind not in (0, 1, 2):
+        raise InvalidOptionError(f"filter kind: expected 0, 1 or 2, found {kind!r}")
+    c = 2.0 * tau / dt
+    p, m = 1.0 + c, 1.0 - c
+    den = np.array([p**3, 3.0 * p * p * m, 3.0 * p * m * m, m**3])
+    num = _TUSTIN_NUMERATORS[kind] * (2.0 / dt) ** kind
+    return num / den[0], den / den[0]
+
+
 def _check_tau(tau: float) -> None:
     if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not math.isfinite(tau) or tau <= 0:
         raise InvalidOptionError(f"filter time constant τf: expected a positive number of seconds, found {tau!r}")
@@ -105,13 +131,16 @@ def df2t_steady(fb: NDArray[np.float64], x: NDArray[np.float64], k0: int, k1: in
         fb[k, 8] = fb[k, 1] * x[k] - fb[k, 5] * yk + fb[k, 9]
 
 
-def packed_bank(kinds: tuple[int, ...], taus: tuple[float, ...], dt: float) -> NDArray[np.float64]:
-    """A zero-state packed bank (len(kinds), 11) of G_kind(τ) filters at period ``dt`` [s]."""
+def packed_bank(kinds: tuple[int, ...], taus: tuple[float, ...], dt: float,
+                closed_form: bool = False) -> NDArray[np.float64]:
+    """A zero-state packed bank (len(kinds), 11) of G_kind(τ) filters at period ``dt`` [s]
+    (``closed_form``: the coefficients of ``tustin_filter``, else of ``discrete_filter``)."""
     if len(kinds) != len(taus):
         raise InvalidOptionError(f"filter bank: expected one τf per channel, found {len(kinds)} kinds and {len(taus)} τf")
+    design = tustin_filter if closed_form else discrete_filter
     fb = np.zeros((len(kinds), PACKED))
     for k, (kind, t) in enumerate(zip(kinds, taus)):
-        b, a = discrete_filter(kind, t, dt)
+        b, a = design(kind, t, dt)
         fb[k, 0:4] = b
         fb[k, 4:8] = a
     return fb

@@ -24,7 +24,9 @@ Per sample (one compiled kernel, ``st_step``):
    encoder-quantization noise of its θ̈2 column otherwise shrinks σ̂2, σ̂3, σ̂5 together;
    ``coulomb_sign="centred"`` (the default with this regressor): sgn θ̇1 of the Coulomb column from θ1(t + h) − θ1(t − h)
    (the held fast-velocity sign lags at every reversal of the arm by up to one count's travel),
-   the whole regressor then delayed by h (``coulomb_half_width``, 10 ms);
+   the whole regressor then delayed by h (``coulomb_half_width``, 10 ms); with encoders
+   coarser than ``filter_reference_counts`` (4096), measured from the data, the upright τf, τp
+   and the Coulomb guard are scaled by (q / q_ref)^(2/5) (``filter_scale``, ``_rescale_filters``);
 4. regressor Φ of (5) (or (21) in the hanging position) and y = [i_a, 0];
 5. RLS (16)-(19) (``agents.rls``) when estimating, and the eigenvalue gate (``agents.gate``).
 
@@ -134,6 +136,9 @@ from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams, sigma
 
 PHASES = ("balance", "settle", "estimate", "identify", "hanging")
+QUANTIZED_SAMPLES = 50
+"""Samples in which each angle reading must have stood still before its smallest change is
+taken as its encoder's count (``SelfTuningLQR.filter_scale``)."""
 EXTENSION_TOL = 1e-6
 """[m] How far outside [0, stroke] a measured extension may read (float32 rounding, noise)
 and still be taken as the nearest end by ``enter_balance``."""
@@ -145,8 +150,9 @@ and still be taken as the nearest end by ``enter_balance``."""
     S_LAMINF, S_TRACEMAX, S_GATE_EVERY, S_GATE_TOL, S_EWMA,
     S_INIT, S_TH1_PREV, S_SGN, S_U_PREV, S_ERR2, S_Y2, S_EXC, S_UFB, S_RLS_OK, S_HOLD,
     S_PRODUCTS, S_STEP, S_DELAY, S_SEG, S_STOPPED, S_SIGNH, S_RUNMIN, S_RUN,
-) = range(42)
-N_SC = 42
+    S_TH2_PREV, S_Q1, S_Q2, S_Z1, S_Z2, S_WARM,
+) = range(48)
+N_SC = 48
 
 # ---- channels of the regressor filter bank
 C_TH1, C_DTH1, C_DDTH1, C_TH2, C_DTH2, C_DDTH2, C_I, C_SGN = range(8)
@@ -438,6 +444,7 @@ def _entry_points(stamp: str) -> Any:
         # sign of θ̇1 from the backward difference, last non-zero value held
         if sc[S_INIT] == 0.0:
             sc[S_TH1_PREV] = th1
+            sc[S_TH2_PREV] = th2
             sc[S_SGN] = 0.0
         d1 = th1 - sc[S_TH1_PREV]
         if d1 > 0.0:
@@ -445,6 +452,19 @@ def _entry_points(stamp: str) -> Any:
         elif d1 < 0.0:
             sc[S_SGN] = -1.0
         sc[S_TH1_PREV] = th1
+        # the smallest non-zero change of each reading so far (one count of its encoder), and
+        # how many samples it did not change in (a quantized reading stands still between counts)
+        a1 = abs(d1)
+        if a1 > 0.0 and (sc[S_Q1] == 0.0 or a1 < sc[S_Q1]):
+            sc[S_Q1] = a1
+        elif a1 == 0.0:
+            sc[S_Z1] += 1.0
+        a2 = abs(th2 - sc[S_TH2_PREV])
+        if a2 > 0.0 and (sc[S_Q2] == 0.0 or a2 < sc[S_Q2]):
+            sc[S_Q2] = a2
+        elif a2 == 0.0:
+            sc[S_Z2] += 1.0
+        sc[S_TH2_PREV] = th2
         # feedback
         if sc[S_ESTIMATE] > 0.0 and hanging:
             ufb = -(sc[S_KP] * xhat[0] + sc[S_KD] * xhat[1])
@@ -568,7 +588,10 @@ def _entry_points(stamp: str) -> Any:
         build_regressor(yf, sc[S_L1], sc[S_G], hanging, products, phi)
         yv[0] = yf[C_I]
         yv[1] = 0.0
-        if sc[S_ESTIMATE] > 0.0 and sc[S_HOLD] == 0.0:
+        if sc[S_WARM] > 0.0:
+            # the regressor bank restarted with new time constants: its outputs settle first
+            sc[S_WARM] -= 1.0
+        elif sc[S_ESTIMATE] > 0.0 and sc[S_HOLD] == 0.0:
             status = rls_update(theta, p, free, phi, yv, rsc, sc[S_MU], sc[S_LAMINF], sc[S_TRACEMAX], work, err)
             sc[S_RLS_OK] = 1.0 if status == 0 else 0.0
             gate_update(theta, sc[S_L1], sc[S_G], int(sc[S_GATE_EVERY]), sc[S_GATE_TOL], gbuf, gst, gnow)
@@ -660,6 +683,8 @@ class SelfTuningLQR(PerEnvAgent):
         # upright: the pendulum row's own τp; hanging (regressor (21), large swings, where the
         # quantization noise does not matter): one τf for both rows, as the paper
         self._fb_upright = packed_bank(REG_KINDS, regressor_taus(cfg.tau_f, tau_p, cfg.tau_s), self.control_dt)
+        self._fb_upright_base = self._fb_upright
+        self._fscale = 1.0  # the upright time constants' factor for the encoders seen (_rescale_filters)
         self._fb_hanging = packed_bank(REG_KINDS, regressor_taus(cfg.tau_f, cfg.tau_f, cfg.tau_s), self.control_dt)
         self._tau_p = tau_p
         self._qstep = QuantizationStep() if cfg.bias_compensation else None
@@ -730,10 +755,12 @@ class SelfTuningLQR(PerEnvAgent):
         sc[S_PRODUCTS] = 1.0 if c.regressor == "products" else 0.0
         sc[S_SIGNH] = self._sign_h
         sc[S_DELAY] = self.delay
-        sc[S_RUNMIN] = round(c.coulomb_guard / self.control_dt) if self._sign_h else 0.0
+        sc[S_RUNMIN] = round(self._fscale * c.coulomb_guard / self.control_dt) if self._sign_h else 0.0
 
     def _reset_one(self) -> None:
         c = self.config
+        self._fscale = 1.0
+        self._fb_upright = self._fb_upright_base
         self.rls = self._new_rls(self.prior, self._initial_free())
         self._held = c.hold == "model" or not c.fixed
         self._hold_se = math.inf  # σ1 standard error of the held values' window (hold="best-window")
@@ -954,6 +981,8 @@ class SelfTuningLQR(PerEnvAgent):
         c = self.config
         t = self.time
         ph = self._phase
+        if ph in ("balance", "settle") and not self._hanging and c.regressor == "products":
+            self._rescale_filters()
         if abs(d - self._d_ref) > c.settle_band:
             self._d_ref, self._t_ref = d, t
         # extension speed over the last supervision tick, smoothed (time constant ≈ 50 ms)
@@ -1054,6 +1083,48 @@ class SelfTuningLQR(PerEnvAgent):
                     return
             if elapsed >= c.max_estimate_time and c.auto_redesign:
                 self._end_estimation(False, "max_estimate_time reached without an accepted estimate")
+
+    def filter_scale(self) -> float:
+        """The factor on the upright regressor's τf, τp (and ``coulomb_guard``) for the encoders
+        seen so far: max(1, (q / q_ref)^(2/5)), q the larger of the two angle readings' smallest
+        non-zero change (one count; measured by the kernel), q_ref = 2π / ``filter_reference_counts``.
+        The quantization noise power of a G2-filtered column goes as q²/τ⁵ (Σh2², docs/agents.md),
+        so this keeps it at the reference encoder's level. The factor in use (1 at first) until
+        both readings have changed and have each stood still for ``QUANTIZED_SAMPLES`` samples
+        (a reading that changes every sample is not quantized, or moves too fast for its
+        smallest change to be one count); 1 with ``filter_reference_counts=None`` or with finer
+        encoders than the reference."""
+        ref = self.config.filter_reference_counts
+        sc = self.sc
+        q = max(sc[S_Q1], sc[S_Q2])
+        if ref is None:
+            return 1.0
+        if sc[S_Q1] <= 0.0 or sc[S_Q2] <= 0.0 or min(sc[S_Z1], sc[S_Z2]) < QUANTIZED_SAMPLES:
+            return self._fscale
+        return max(1.0, (q * ref / (2.0 * math.pi)) ** 0.4)
+
+    def _rescale_filters(self) -> None:
+        """Restart the upright regressor bank with ``filter_scale()`` × its time constants when
+        that differs from the factor in use by more than 5 % (called while no window is open;
+        the kernel then skips the RLS, the gate and the statistics for 5τf while the bank's
+        outputs settle)."""
+        s = self.filter_scale()
+        if abs(s - self._fscale) <= 0.05 * self._fscale:
+            return
+        c = self.config
+        self._fscale = s
+        # the closed-form coefficients: this runs inside the control loop (tens of µs, where
+        # scipy's bilinear transform takes about 10 ms for the bank)
+        self._fb_upright = packed_bank(
+            REG_KINDS, regressor_taus(s * c.tau_f, s * self._tau_p, c.tau_s), self.control_dt, closed_form=True)
+        self._regressor_filters(False)
+        self._configure_sc(False)
+        self.sc[S_INIT] = 0.0  # the bank and the delay line restart at steady state
+        self.sc[S_STEP] = 0.0
+        self.sc[S_WARM] = math.ceil(5.0 * s * c.tau_f / self.control_dt)
+        self.events.append({"t": self.time, "event": "filters",
+                            "reason": f"encoder step {max(self.sc[S_Q1], self.sc[S_Q2]):.3g} rad: regressor "
+                                      f"τf, τp × {s:.2f} ({s * c.tau_f:.3g} s, {s * self._tau_p:.3g} s)"})
 
     def _stop_excitation(self) -> None:
         """Excitation off from the next sample on (no fade: a refused or unsafe window)."""
@@ -1330,8 +1401,9 @@ class SelfTuningLQR(PerEnvAgent):
             return None
         q1, q2 = self._qstep.steps
         c = self.config
-        arm = two_stage_noise(float(total[TS_N_ARM]), q1, q2, c.tau_f, self._tau_p, self.control_dt, self.l1)[0]
-        pendulum = two_stage_noise(float(total[ST_N]), q1, q2, c.tau_f, self._tau_p, self.control_dt, self.l1)[1]
+        tf, tp = self._fscale * c.tau_f, self._fscale * self._tau_p
+        arm = two_stage_noise(float(total[TS_N_ARM]), q1, q2, tf, tp, self.control_dt, self.l1)[0]
+        pendulum = two_stage_noise(float(total[ST_N]), q1, q2, tf, tp, self.control_dt, self.l1)[1]
         return arm, pendulum
 
     # ------------------------------------------------------------------ history

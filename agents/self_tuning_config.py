@@ -66,6 +66,13 @@ class SelfTuningConfig:
     regressor_taus``); a slower one takes the encoder-quantization noise out of its θ̈2 column,
     which otherwise shrinks σ̂2, σ̂3 and σ̂5 together (docs/agents.md, issue 11). Not used by the
     "paper" regressor, whose pendulum row is made of products of the τf-filtered signals."""
+    filter_reference_counts: int | None = 4096
+    """Encoder counts per revolution that ``tau_f``, ``pendulum_tau_f`` and ``coulomb_guard`` are
+    set for (the env's default encoders). With coarser encoders, measured from the data (the
+    smallest change of each reading), the upright regressor's time constants are scaled by
+    (q / q_ref)^(2/5) (``SelfTuningLQR.filter_scale``), the bank restarted while no window is
+    open; None: never scaled. Only with ``regressor="products"``; the hanging identification
+    keeps its filters."""
     tau_v: float = 3e-3
     """Velocity filter time constant of the feedback state [s] (the G1 filters of
     ``agents.state_estimator``: the estimator with ``estimator="filter"``, and away from upright
@@ -227,6 +234,8 @@ class SelfTuningConfig:
         v.real("gate_tol", self.gate_tol, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
         v.optional_positive("trace_max", self.trace_max)
         v.optional_positive("pendulum_tau_f", self.pendulum_tau_f, "s")
+        if self.filter_reference_counts is not None:
+            v.integer("filter_reference_counts", self.filter_reference_counts, lo=2)
         v.optional_positive("error_threshold", self.error_threshold)
         v.optional_positive("retune_period", self.retune_period, "s")
         v.integer("gate_every", self.gate_every, lo=1)

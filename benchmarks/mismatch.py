@@ -3,8 +3,9 @@
     python benchmarks/mismatch.py [--family tuning|held-out] [--n N] [--variants a,b] [--workers 2]
 
 Every member of a ``benchmarks.families`` family runs one ``task="balance"`` episode (upright
-start, realistic sensors, the ``nominal`` scenario's reset options with the member's plant and
-an extension step 0 → its length at ``--at`` s) per agent, with the same seed for every
+start, realistic sensors or ``--sensor-grade`` G's of ``benchmarks.severity``, the ``nominal``
+scenario's reset options with the member's plant and an extension step 0 → its length at
+``--at`` s) per agent, with the same seed for every
 agent. The agents are told only ``PlantParams()``. Figures per self-tuning variant:
 
 - fall rate, next to ``fixed-lqr``'s on the same episodes;
@@ -41,6 +42,7 @@ from agents.fixed_lqr import design_gain  # noqa: E402
 from benchmarks.episode import AgentSpec, EpisodeResult, EpisodeSpec  # noqa: E402
 from benchmarks.executors import run_local  # noqa: E402
 from benchmarks.families import HELD_OUT_SEED, TUNING_SEED, FamilyMember, family  # noqa: E402
+from benchmarks.severity import SENSOR_GRADES, sensor_options  # noqa: E402
 from rip_env.params import PlantParams  # noqa: E402
 
 _BEFORE = {"hold": "first-window", "emergency_backoff": False}
@@ -76,6 +78,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "guard120": {"coulomb_guard": 0.12},
     "guard150": {"coulomb_guard": 0.15},
     "guard200": {"coulomb_guard": 0.2},
+    "no-rescale": {"filter_reference_counts": None},
+    "filters-x1.5": {"filter_reference_counts": None, "tau_f": 0.045, "pendulum_tau_f": 0.09, "coulomb_guard": 0.135},
+    "filters-x2": {"filter_reference_counts": None, "tau_f": 0.06, "pendulum_tau_f": 0.12, "coulomb_guard": 0.18},
 }
 """Self-tuning configurations compared (``SelfTuningLQR`` keyword arguments). ``default`` is
 what ``make_agent("self-tuning")`` builds: today ``best-window-backoff`` (below). The others
@@ -106,14 +111,16 @@ TOL = 0.05
 """Relative tolerance of the σ̂ and gain figures."""
 
 
-def specs_for(members: list[FamilyMember], variants: list[str], duration: float, at: float) -> list[EpisodeSpec]:
+def specs_for(members: list[FamilyMember], variants: list[str], duration: float, at: float,
+              sensor_grade: int = 0) -> list[EpisodeSpec]:
     """One ``fixed-lqr`` episode and one per variant for every member."""
     agents = [AgentSpec("fixed-lqr", "sensors", 1e-3)] + [
         AgentSpec("self-tuning", "sensors", 1e-3, tuple(sorted(VARIANTS[v].items()))) for v in variants
     ]
     out = []
     for m in members:
-        options = (("params", m.params), ("extension", m.extension(at)))
+        options = (("params", m.params), ("extension", m.extension(at)),
+                   *sensor_options(sensor_grade).items())
         for a in agents:
             out.append(EpisodeSpec(len(out), a, "nominal", m.seed, duration, options=options))
     return out
@@ -158,7 +165,7 @@ def summarize(rows: list[dict[str, Any]], variants: list[str]) -> str:
     return "\n".join(lines)
 
 
-def event_log(member: FamilyMember, variant: str, duration: float, at: float) -> str:
+def event_log(member: FamilyMember, variant: str, duration: float, at: float, sensor_grade: int = 0) -> str:
     """The agent's events (``SelfTuningLQR.events``) in ``member``'s episode of ``variant``, run in
     this process as ``specs_for`` specifies it, each σ̂ with its error against the true σ at the
     end of the episode (meaningful once the extension has reached its final length)."""
@@ -171,7 +178,7 @@ def event_log(member: FamilyMember, variant: str, duration: float, at: float) ->
     n = int(round(duration / 1e-3))
     env = gym.make(ENV_ID, obs_mode="sensors", control_dt=1e-3, max_episode_steps=n, episode_seconds=None)
     options = get_scenario("nominal").reset_options()
-    options.update({"params": member.params, "extension": member.extension(at)})
+    options.update({"params": member.params, "extension": member.extension(at), **sensor_options(sensor_grade)})
     obs, info = env.reset(seed=member.seed, options=options)
     agent = make_agent("self-tuning", **VARIANTS[variant])
     agent.reset()
@@ -203,6 +210,8 @@ def main(argv: list[str] | None = None) -> str:
     ap.add_argument("--at", type=float, default=3.0, help="time of the extension step [s]")
     ap.add_argument("--workers", type=int, default=2, help="local processes (at most 2 here)")
     ap.add_argument("--json", default=None, help="write every episode's figures to this file")
+    ap.add_argument("--sensor-grade", type=int, default=0, choices=(0, *SENSOR_GRADES),
+                    help="degraded sensors of benchmarks/severity.py's grade (0: the realistic default)")
     ap.add_argument("--events", action="store_true",
                     help="print each plant's self-tuning events instead (in this process, no fixed-lqr, no table)")
     args = ap.parse_args(argv)
@@ -216,10 +225,11 @@ def main(argv: list[str] | None = None) -> str:
     seed = TUNING_SEED if args.family == "tuning" else HELD_OUT_SEED
     members = family(seed, args.first + args.n)[args.first:]
     if args.events:
-        text = "\n\n".join(event_log(m, v, args.duration, args.at) for m in members for v in variants)
+        text = "\n\n".join(event_log(m, v, args.duration, args.at, args.sensor_grade)
+                             for m in members for v in variants)
         print(text)
         return text
-    specs = specs_for(members, variants, args.duration, args.at)
+    specs = specs_for(members, variants, args.duration, args.at, args.sensor_grade)
     t0 = time.perf_counter()
     results = run_local(specs, workers=args.workers)
     per = 1 + len(variants)
@@ -233,7 +243,8 @@ def main(argv: list[str] | None = None) -> str:
             row[v] = _figures(r, plant)
         rows.append(row)
     text = (f"# benchmarks/mismatch.py --family {args.family} --n {args.n}"
-            f"{f' --first {args.first}' if args.first else ''} --variants {','.join(variants)} "
+            f"{f' --first {args.first}' if args.first else ''}"
+            f"{f' --sensor-grade {args.sensor_grade}' if args.sensor_grade else ''} --variants {','.join(variants)} "
             f"({time.perf_counter() - t0:.0f} s)\n\n" + summarize(rows, variants))
     print(text)
     if args.json:

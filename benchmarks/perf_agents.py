@@ -151,7 +151,37 @@ def run(repeats: int = 5, quick: bool = False) -> list[dict[str, Any]]:
             full.append(clock() - t0)
     rows.append(_row("SelfTuningLQR.try_redesign (plausibility + A(σ̂) + LQR + observer)", np.asarray(full) / 1e3,
                      unit="µs (median)", note="the extra cost of the one predict call that redesigns"))
+    rows.append(_rescale_row(repeats, 10 if quick else 40))
     return rows
+
+
+def _rescale_row(repeats: int, m: int) -> dict[str, Any]:
+    """``SelfTuningLQR._rescale_filters`` (the upright bank restarted for a 1024-count encoder,
+    closed-form coefficients, inside the control loop) against building the same bank with
+    scipy's bilinear transform (``packed_bank`` without ``closed_form``), alternately."""
+    from agents.filters import packed_bank
+    from agents.self_tuning import REG_KINDS, S_Q1, S_Q2, S_Z1, S_Z2, regressor_taus
+
+    agent = SelfTuningLQR(obs_mode="sensors")
+    taus = regressor_taus(0.03 * 1.74, 0.06 * 1.74, 1e-3)
+    clock = time.perf_counter_ns
+    ours, ref = [], []
+    for _ in range(repeats):
+        for _ in range(m):
+            agent.reset()
+            agent.sc[S_Q1] = agent.sc[S_Q2] = 2 * np.pi / 1024
+            agent.sc[S_Z1] = agent.sc[S_Z2] = 100.0
+            t0 = clock()
+            agent._rescale_filters()
+            ours.append(clock() - t0)
+            t0 = clock()
+            packed_bank(REG_KINDS, taus, 1e-3)
+            ref.append(clock() - t0)
+    ours_us, ref_us = np.asarray(ours) / 1e3, np.asarray(ref) / 1e3
+    return _row("SelfTuningLQR._rescale_filters (1024-count encoder: bank restarted, closed form)", ours_us,
+                unit="µs (median)", baseline="the same bank by scipy.signal.bilinear",
+                baseline_value=float(np.median(ref_us)), ratio=float(np.median(ref_us) / np.median(ours_us)),
+                note="once per episode with coarse encoders, inside the control loop")
 
 
 def main() -> None:

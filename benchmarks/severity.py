@@ -133,11 +133,18 @@ def _extension_speed(level: float, seed: int) -> dict[str, Any]:
             "extension": {"profile": "sinusoid", "mean": 0.3, "amplitude": 0.3, "period": float(period)}}
 
 
-def _sensors(level: float, seed: int) -> dict[str, Any]:
-    g = SENSOR_GRADES[int(level)]
+def sensor_options(grade: int) -> dict[str, Any]:
+    """The ``sensors`` reset option of ``SENSOR_GRADES[grade]``; {} for grade 0 (the env's
+    realistic default sensors)."""
+    if grade == 0:
+        return {}
+    g = SENSOR_GRADES[grade]
     return {"sensors": {"arm_counts_per_rev": g["counts"], "pendulum_counts_per_rev": g["counts"],
-                        "current_noise_std": g["current_noise_std"], "delay_samples": g["delay_samples"]},
-            "extension": _step(0.5, 0.5)}
+                        "current_noise_std": g["current_noise_std"], "delay_samples": g["delay_samples"]}}
+
+
+def _sensors(level: float, seed: int) -> dict[str, Any]:
+    return {**sensor_options(int(level)), "extension": _step(0.5, 0.5)}
 
 
 def _swingup(level: float, seed: int) -> dict[str, Any]:

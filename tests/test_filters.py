@@ -90,3 +90,25 @@ def test_bank_takes_strided_inputs() -> None:
     a.reset(strided)
     b.reset(dense)
     np.testing.assert_array_equal(a.step(strided), b.step(dense))
+
+
+@pytest.mark.parametrize("kind", [0, 1, 2])
+@pytest.mark.parametrize("tau", [1e-3, 0.01, 0.03, 0.0522, 0.06, 0.104, 0.24])
+def test_closed_form_tustin_equals_scipy_bilinear(kind: int, tau: float) -> None:
+    from agents.filters import packed_bank, tustin_filter
+
+    b, a = discrete_filter(kind, tau, DT)
+    b2, a2 = tustin_filter(kind, tau, DT)
+    np.testing.assert_allclose(b2, b, rtol=0, atol=1e-15 * np.abs(b).max())
+    np.testing.assert_allclose(a2, a, rtol=0, atol=1e-14)
+    fb = packed_bank((kind,), (tau,), DT, closed_form=True)
+    np.testing.assert_array_equal(fb[0, :8], np.concatenate((b2, a2)))
+
+
+def test_closed_form_tustin_checks_its_arguments() -> None:
+    from agents.filters import tustin_filter
+
+    with pytest.raises(InvalidOptionError, match="expected a positive number"):
+        tustin_filter(0, -0.01, DT)
+    with pytest.raises(InvalidOptionError, match="expected 0, 1 or 2"):
+        tustin_filter(3, 0.01, DT)
