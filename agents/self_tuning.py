@@ -1113,8 +1113,8 @@ class SelfTuningLQR(PerEnvAgent):
             return
         c = self.config
         self._fscale = s
-        # the closed-form coefficients: this runs inside the control loop (tens of µs, where
-        # scipy's bilinear transform takes about 10 ms for the bank)
+        # the closed-form coefficients: this runs inside the control loop (about 0.1 ms, where
+        # scipy's bilinear transform takes about 9 ms for the bank: benchmarks/perf_agents.py)
         self._fb_upright = packed_bank(
             REG_KINDS, regressor_taus(s * c.tau_f, s * self._tau_p, c.tau_s), self.control_dt, closed_form=True)
         self._regressor_filters(False)
