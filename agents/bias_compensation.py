@@ -13,9 +13,9 @@ by the small factors sin θ2, 1 − cos θ2 (docs/agents.md, "encoder quantizati
 variables"). The white model is a little low for the G2 columns (the measured variance of
 G2[e] is 1.0-1.4 × q²/12·Σh², Table 3's replay), so the compensation is partial.
 
-``QuantizationStep`` finds q from the data: the smallest non-zero change of an encoder's
-reading between samples is one count; with noise-free sensors it is tiny, and so is the
-correction. The agent never reads the sensor settings.
+The agent finds q from the data (``SelfTuningLQR.encoder_steps``, kept by its kernel): the
+smallest non-zero change of an encoder's reading between samples is one count; with noise-free
+sensors it is tiny, and so is the correction. The agent never reads the sensor settings.
 """
 
 from __future__ import annotations
@@ -71,30 +71,3 @@ def two_stage_noise(n: float, q1: float, q2: float, tau_f: float, tau_p: float, 
     pend[2, 2] = v2 * p11
     pend[0, 2] = pend[2, 0] = -v2 * p12
     return n * arm, n * pend
-
-
-class QuantizationStep:
-    """The smallest non-zero change [rad] of each of two angle readings seen since ``reset``: one
-    encoder count when the readings are quantized (0 until a reading has changed)."""
-
-    def __init__(self) -> None:
-        self.reset()
-
-    def reset(self) -> None:
-        self._prev = (math.nan, math.nan)
-        self._min = [math.inf, math.inf]
-
-    def update(self, th1: float, th2: float) -> None:
-        """Take one sample of the two readings [rad] (non-finite ones are skipped)."""
-        p1, p2 = self._prev
-        d1, d2 = abs(th1 - p1), abs(th2 - p2)
-        if 0.0 < d1 < self._min[0]:
-            self._min[0] = d1
-        if 0.0 < d2 < self._min[1]:
-            self._min[1] = d2
-        self._prev = (th1, th2)
-
-    @property
-    def steps(self) -> tuple[float, float]:
-        """(q1, q2) [rad]; 0 for a reading that has not changed yet."""
-        return tuple(q if math.isfinite(q) else 0.0 for q in self._min)  # type: ignore[return-value]

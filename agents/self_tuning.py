@@ -119,7 +119,7 @@ from agents import rls as _rls
 from agents import state_estimator as _state_estimator
 from agents import validate
 from agents.base import InvalidObservationError, PerEnvAgent, check_obs_mode
-from agents.bias_compensation import QuantizationStep, two_stage_noise
+from agents.bias_compensation import two_stage_noise
 from agents.credibility import N_STAT, ST_N, Verdict, accumulate, assess, plausible, window_fit
 from agents.excitation import multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
@@ -687,7 +687,6 @@ class SelfTuningLQR(PerEnvAgent):
         self._fscale = 1.0  # the upright time constants' factor for the encoders seen (_rescale_filters)
         self._fb_hanging = packed_bank(REG_KINDS, regressor_taus(cfg.tau_f, cfg.tau_f, cfg.tau_s), self.control_dt)
         self._tau_p = tau_p
-        self._qstep = QuantizationStep() if cfg.bias_compensation else None
         self.fb = self._fb_upright.copy()
         self.io = np.zeros((2, N_CH))
         self.delay = max(1, int(round(3.0 * cfg.tau_s / self.control_dt)))
@@ -765,8 +764,6 @@ class SelfTuningLQR(PerEnvAgent):
         self._held = c.hold == "model" or not c.fixed
         self._hold_se = math.inf  # σ1 standard error of the held values' window (hold="best-window")
         self._cand_rehold, self._cand_se = False, 0.0
-        if self._qstep is not None:
-            self._qstep.reset()
         self.sc[:] = 0.0
         self._hanging = c.task == "hanging"
         self._configure_sc(self._hanging)
@@ -861,8 +858,6 @@ class SelfTuningLQR(PerEnvAgent):
 
     def _step_one(self, o: NDArray[np.float64]) -> float:
         th1, th2, d, held = self._measure(o)
-        if self._qstep is not None:
-            self._qstep.update(th1, th2)
         sc = self.sc
         sc[S_HOLD] = 1.0 if held else 0.0
         if self._k == 0:
@@ -1083,6 +1078,13 @@ class SelfTuningLQR(PerEnvAgent):
                     return
             if elapsed >= c.max_estimate_time and c.auto_redesign:
                 self._end_estimation(False, "max_estimate_time reached without an accepted estimate")
+
+    @property
+    def encoder_steps(self) -> tuple[float, float]:
+        """(q1, q2) [rad]: the smallest non-zero change of the θ1 and θ2 readings since the reset,
+        kept by the kernel (one count of a quantized encoder; 0 for a reading that has not
+        changed yet). The agent never reads the sensor settings."""
+        return float(self.sc[S_Q1]), float(self.sc[S_Q2])
 
     def filter_scale(self) -> float:
         """The factor on the upright regressor's τf, τp (and ``coulomb_guard``) for the encoders
@@ -1396,10 +1398,10 @@ class SelfTuningLQR(PerEnvAgent):
     def _regressor_noise(self, total: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
         """N·Σ_v of the two-stage Gram matrices for the samples summed in ``total`` (the arm row's
         and the pendulum row's counts; ``bias_compensation``), from the encoder steps seen in the
-        data (``QuantizationStep``); None when off or the regressor is the paper's."""
-        if self._qstep is None or self.config.regressor != "products":
+        data (``encoder_steps``); None when off or the regressor is the paper's."""
+        if not self.config.bias_compensation or self.config.regressor != "products":
             return None
-        q1, q2 = self._qstep.steps
+        q1, q2 = self.encoder_steps
         c = self.config
         tf, tp = self._fscale * c.tau_f, self._fscale * self._tau_p
         arm = two_stage_noise(float(total[TS_N_ARM]), q1, q2, tf, tp, self.control_dt, self.l1)[0]

@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> None:
         if args.two_stage:
             for sensors in ("realistic", "ideal"):
                 rec = record(tau, sensors=sensors)
-                print(f"\nτf = {tau} s, {sensors}: σ̂ error [%] (σ1 .. σ6); q found {rec['agent']._qstep.steps}")
+                print(f"\nτf = {tau} s, {sensors}: σ̂ error [%] (σ1 .. σ6); q found {rec['agent'].encoder_steps}")
                 for name, v in two_stage(rec).items():
                     print(f"  {name:42s} " + " ".join(f"{x:+7.2f}" for x in v))
             continue

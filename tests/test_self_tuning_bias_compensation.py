@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from agents.bias_compensation import QuantizationStep, noise_gains, two_stage_noise
+from agents.bias_compensation import noise_gains, two_stage_noise
 from agents.filters import discrete_filter
 from agents.credibility import ST_N
 from agents.self_tuning import TS_N_ARM, SelfTuningLQR, two_stage_fit
@@ -69,17 +69,18 @@ def test_quantization_step_is_one_count_from_the_readings() -> None:
     q = 2 * math.pi / 4096
     t = np.arange(3000) * 1e-3
     th1, th2 = 0.3 * np.sin(2 * np.pi * 1.3 * t), 0.05 * np.sin(2 * np.pi * 0.7 * t + 1)
-    qs = QuantizationStep()
-    assert qs.steps == (0.0, 0.0)
+    agent = SelfTuningLQR(obs_mode="sensors", bias_compensation=True, nan_policy="hold")
+    agent.reset()
+    assert agent.encoder_steps == (0.0, 0.0)
     for a, b in zip(np.round(th1 / q) * q, np.round(th2 / q) * q):
-        qs.update(float(np.float32(a)), float(np.float32(b)))
-    assert qs.steps == pytest.approx((q, q), rel=1e-3)
-    qs.reset()
+        agent.predict(np.array([a, b, 0.0, 0.0], dtype=np.float32))
+    assert agent.encoder_steps == pytest.approx((q, q), rel=1e-3)
+    agent.reset()
     for a, b in zip(th1, th2):
-        qs.update(float(a), float(b))
-    assert max(qs.steps) < 1e-3 * q  # noise-free readings: about no correction
-    qs.update(math.nan, math.nan)  # a missing sample changes nothing
-    assert max(qs.steps) < 1e-3 * q
+        agent.predict(np.array([a, b, 0.0, 0.0], dtype=np.float32))
+    assert max(agent.encoder_steps) < 1e-3 * q  # noise-free readings: about no correction
+    agent.predict(np.array([math.nan, math.nan, 0.0, 0.0], dtype=np.float32))  # held: changes nothing
+    assert max(agent.encoder_steps) < 1e-3 * q
 
 
 def test_the_agent_finds_the_step_and_the_option_is_validated() -> None:
@@ -95,7 +96,7 @@ def test_the_agent_finds_the_step_and_the_option_is_validated() -> None:
         agent.reset()
         for _ in range(300):
             obs, *_ = env.step(agent.predict(obs)[0])
-        q1, q2 = agent._qstep.steps
+        q1, q2 = agent.encoder_steps
         total = np.zeros(agent.stats.shape[1])
         total[ST_N], total[TS_N_ARM] = 1000.0, 1000.0
         noise = agent._regressor_noise(total)
