@@ -21,7 +21,12 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
   ``ratio_alternating`` is the ratio against a second CartPole pushed right and left in turn
   (about 2.5 % per step, ``_vector_rate``), whose steps are 10-20 % cheaper at
   large N.
-- threads: ``parallel=True`` against one thread at N = 4096 and 16384, timed alternately.
+- threads: ``parallel=True`` and ``parallel="auto"`` (the default: the faster of the two
+  kernels, timed while stepping, ``rip_env.faster_of``) against one thread at N = 4096 and
+  16384, timed alternately; for the auto env also the share of its steps run on the threads.
+- contention: two processes, each stepping its own vector env of 4096 envs for the same
+  seconds, with ``parallel=False``, ``True`` and ``"auto"`` in turn; their summed env-steps/s
+  against the one-thread pair (what the threads cost when the cores are not the process's own).
 - cold start (``benchmarks/cold_start.py``): fresh interpreters with an empty numba cache
   (``NUMBA_CACHE_DIR`` a new temporary folder): first single-env step, first vector step,
   first ``SelfTuningLQR.predict``, each also with that cache filled.
@@ -35,7 +40,7 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 Every row carries the 1-minute load average when it was measured (``load_avg``): on a shared
 machine the absolute figures, and the thread speedups most of all, depend on it.
 
-Run ``python benchmarks/perf_env.py [--quick] [--repeats R] [--sections single,vector,growth,threads,cold,anchors]``; ``benchmarks/perf.py`` imports
+Run ``python benchmarks/perf_env.py [--quick] [--repeats R] [--sections single,vector,growth,threads,contention,cold,anchors]``; ``benchmarks/perf.py`` imports
 ``run``.
 """
 
@@ -130,7 +135,9 @@ def _cartpole(n: int) -> tuple[Any, np.ndarray]:
     return CartPoleVectorEnv(num_envs=n), np.ones(n, dtype=np.int64)
 
 
-def _ours(n: int, parallel: bool = False) -> tuple[Any, np.ndarray]:
+def _ours(n: int, parallel: bool | str = False) -> tuple[Any, np.ndarray]:
+    """Our vector env of ``n`` envs and a zero action; one thread unless ``parallel`` says
+    otherwise (the env's own default is ``"auto"``)."""
     import gymnasium as gym
 
     import rip_env  # noqa: F401  (registers the env)
@@ -149,9 +156,13 @@ def _row(name: str, value: float | None, unit: str, **extra: Any) -> dict[str, A
     return row
 
 
-SECTIONS = ("single", "vector", "growth", "threads", "cold", "anchors")
+SECTIONS = ("single", "vector", "growth", "threads", "contention", "cold", "anchors")
 """Groups of rows ``run`` can be limited to: the single env, the vector env at 1024 with the
-physics floor, the cost growth, the threads, the cold start, the outside anchors."""
+physics floor, the cost growth, the threads, two processes side by side, the cold start, the
+outside anchors."""
+
+CONTENTION_N = 4096
+"""Envs per process in the contention rows."""
 
 
 def run(
@@ -189,6 +200,8 @@ def run(
         rows.extend(_growth_rows(repeats, quick))
     if "threads" in sections:
         rows.extend(_thread_rows(repeats, quick))
+    if "contention" in sections:
+        rows.extend(_contention_rows(quick))
     if "cold" in sections:
         from benchmarks import cold_start
 
@@ -262,8 +275,59 @@ def _vector_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
         baseline="dynamics.advance_columns alone", baseline_value=floor, ratio=full / floor,
         target=">= 0.5",
     ))
+    rows.extend(_breakdown_rows(serial_env.unwrapped, vec_steps, repeats, floor))
     serial_env.close()
     return rows
+
+
+def _kernel_rate(vec: Any, steps: int) -> Callable[[], float]:
+    """env-steps/s of the vector env's batch kernel called on its own, with the arguments its
+    ``step`` passes (no action checks, output allocation or info dict): what a step costs
+    without the Python around the kernel."""
+    from rip_env.core import N_INFO
+
+    n = vec.num_envs
+    args = vec._kernel_args(
+        np.empty((n, vec._obs_dim), dtype=np.float32), np.empty(n), np.empty(n, dtype=np.bool_),
+        np.empty(n, dtype=np.bool_), np.empty((N_INFO, n)),
+    )
+    if vec._call is None:
+        vec._compile(args)
+    kernel = vec._call
+
+    def timed() -> float:
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            kernel(*args)
+        return steps * n / (time.perf_counter() - t0)
+
+    return timed
+
+
+def _breakdown_rows(
+    vec: Any, steps: int, repeats: int, floor: float
+) -> list[dict[str, Any]]:
+    """Where a full step at ``VECTOR_N`` goes: its kernel alone, against the full step and the
+    physics floor, and the fixed cost of a step (one env: the kernel call, its 42 arguments
+    unboxed, and the Python of ``step``)."""
+    one, one_act = _ours(1)
+    full, kernel_only, one_step, one_kernel = _medians(
+        (_vector_rate(vec, steps, np.zeros((vec.num_envs, 1), dtype=np.float32)),
+         _kernel_rate(vec, steps), _vector_rate(one.unwrapped, 20 * steps, one_act),
+         _kernel_rate(one.unwrapped, 20 * steps)), repeats,
+    )
+    one.close()
+    n = vec.num_envs
+    return [
+        _row(f"breakdown: batch kernel alone, {n} envs (no Python around it)", kernel_only,
+             "env-steps/s", baseline="the full step", baseline_value=full,
+             ratio=kernel_only / full, us_per_step=round(1e6 * n / kernel_only, 2),
+             full_us_per_step=round(1e6 * n / full, 2),
+             physics_us_per_step=round(1e6 * n / floor, 2)),
+        _row("breakdown: fixed cost of a step (1 env)", 1e6 / one_step, "us/step",
+             kernel_call_us=round(1e6 / one_kernel, 2),
+             python_us=round(1e6 / one_step - 1e6 / one_kernel, 2)),
+    ]
 
 
 def _growth_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
@@ -291,24 +355,95 @@ def _growth_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
 
 
 def _thread_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
-    """``parallel=True`` against one thread for N in ``THREAD_N``."""
+    """``parallel=True`` and ``"auto"`` against one thread for N in ``THREAD_N``."""
     import numba
 
     rows: list[dict[str, Any]] = []
     for n in THREAD_N:
         steps = max(MIN_TIMED_STEPS, (20_000 if quick else 100_000) // n)
         env, act = _ours(n)
-        par_env, par_act = _ours(n, parallel=True)
-        par_n, one_n = _median_rates(
-            _vector_rate(par_env, steps, par_act), _vector_rate(env, steps, act), repeats
+        par_env, _ = _ours(n, parallel=True)
+        auto_env, _ = _ours(n, parallel="auto")
+        threaded = [0, 0]
+
+        def auto_rate(rate: Callable[[], float] = _vector_rate(auto_env, steps, act)) -> float:
+            # which kernel ran outside the probes, counted per timed run
+            r = rate()
+            threaded[0] += bool(auto_env.unwrapped.threads_in_use)
+            threaded[1] += 1
+            return r
+
+        par_n, auto_n, one_n = _medians(
+            (_vector_rate(par_env, steps, act), auto_rate, _vector_rate(env, steps, act)), repeats
         )
+        threads = numba.get_num_threads()
         rows.append(_row(
-            f"threads: vector env N={n}, parallel=True ({numba.get_num_threads()} threads)",
+            f"threads: vector env N={n}, parallel=True ({threads} threads)",
             par_n, "env-steps/s", baseline="the same env, one thread", baseline_value=one_n,
             ratio=par_n / one_n, target=">= 1.6",
         ))
-        env.close()
-        par_env.close()
+        rows.append(_row(
+            f"threads: vector env N={n}, parallel='auto' (default)",
+            auto_n, "env-steps/s", baseline="the same env, one thread", baseline_value=one_n,
+            ratio=auto_n / one_n, threads_chosen=f"{threaded[0]}/{threaded[1]} timed runs",
+        ))
+        for e in (env, par_env, auto_env):
+            e.close()
+    return rows
+
+
+_CONTENTION_WORKER = """
+import json, sys, time
+import numpy as np
+from benchmarks.perf_env import _ours
+mode = {"False": False, "True": True, "auto": "auto"}[sys.argv[1]]
+n, start, seconds = int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+env, act = _ours(n, parallel=mode)
+env.reset(seed=0)
+for _ in range(20):
+    env.step(act)
+while time.time() < start:
+    time.sleep(0.001)
+steps, t0 = 0, time.perf_counter()
+while time.perf_counter() - t0 < seconds:
+    env.step(act)
+    steps += 1
+print(json.dumps({"rate": steps * n / (time.perf_counter() - t0),
+                  "threads": bool(env.unwrapped.threads_in_use)}))
+"""
+
+
+def _contention_rows(quick: bool) -> list[dict[str, Any]]:
+    """Two processes stepping vector envs of ``CONTENTION_N`` at once, for each ``parallel``
+    mode (module docstring); each mode's pair starts together after both have warmed up."""
+    import subprocess
+
+    seconds = 2.0 if quick else 6.0
+    root = str(Path(__file__).resolve().parent.parent)
+    env_vars = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    totals: dict[str, tuple[float, str]] = {}
+    for mode in ("False", "True", "auto"):
+        start = time.time() + 15.0  # time to import, build and warm up (compiled kernels cached)
+        procs = [
+            subprocess.Popen(
+                [sys.executable, "-c", _CONTENTION_WORKER, mode, str(CONTENTION_N), str(start),
+                 str(seconds)],
+                stdout=subprocess.PIPE, text=True, env=env_vars, cwd=root,
+            )
+            for _ in range(2)
+        ]
+        import json
+
+        outs = [json.loads(p.communicate(timeout=300)[0].strip().splitlines()[-1]) for p in procs]
+        totals[mode] = (sum(o["rate"] for o in outs), ", ".join(str(o["threads"]) for o in outs))
+    base = totals["False"][0]
+    rows = []
+    for mode, label in (("True", "parallel=True"), ("auto", "parallel='auto' (default)")):
+        rows.append(_row(
+            f"contention: 2 processes x {CONTENTION_N} envs, {label}", totals[mode][0],
+            "env-steps/s (sum)", baseline="the same pair, one thread each", baseline_value=base,
+            ratio=totals[mode][0] / base, threads_at_end=totals[mode][1],
+        ))
     return rows
 
 

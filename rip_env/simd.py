@@ -73,6 +73,19 @@ class NoAliasCompiler(Compiler):
         return super().define_pipelines()  # type: ignore[no-any-return]
 
 
+def compiled_entry(kernel: Any, args: tuple[Any, ...]) -> Any:
+    """The machine code ``kernel`` (a numba dispatcher) was compiled to for the types of
+    ``args`` (``compile_wide``), as a callable that skips the dispatcher's matching of those
+    types against its signatures: with the batch step's 42 arguments that matching takes about
+    a third of the call (``benchmarks/perf_env.py``, breakdown rows). Every later call must pass
+    arguments of exactly these types, which the vector env's own arrays guarantee; numba does
+    not check them there. ``kernel`` itself where there is no such code (JIT off)."""
+    if not isinstance(kernel, Dispatcher):
+        return kernel
+    compiled = kernel.overloads.get(tuple(numba.typeof(a) for a in args))
+    return kernel if compiled is None else compiled.entry_point
+
+
 def compile_wide(kernel: Any, args: tuple[Any, ...]) -> None:
     """Compile ``kernel`` (a numba dispatcher) for the types of ``args`` with ``LANES`` lanes
     per vector, or load it from numba's cache (where it was compiled so before).

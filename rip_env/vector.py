@@ -31,11 +31,16 @@ after an env terminates or truncates resets it, ignores its action and returns i
 observation with reward 0, ``terminated = truncated = False`` and its reset info.
 
 With ``parallel=True`` the env loop runs on numba's threads (``NUMBA_NUM_THREADS``, default
-all cores). The envs are independent, so the results do not depend on the thread count. It is
-off by default: Gymnasium's vector envs use one thread, several vector envs often run side by
-side in separate processes, and on a busy machine threads that wait for each other can make a
-step much slower rather than faster. Without JIT (``NUMBA_DISABLE_JIT=1``) the results are the
-same, much slower.
+all cores); with ``parallel=False`` on the calling thread alone. The envs are independent, so
+the results do not depend on the thread count. Which is faster depends on the machine's load:
+on a 2-core VM with the machine to itself the threads made a step at 4096 envs 1.2-1.8×
+faster, while with a second process stepping its own vector env they made it about 2× slower
+(``benchmarks/perf_env.py``). The default, ``parallel="auto"``, therefore times both kernels in
+turn and runs the faster (``rip_env.faster_of.FasterOf``: a few steps of each every 2000
+steps), from ``AUTO_MIN_ENVS`` envs up and where numba has two or more threads and the process
+two or more CPUs; below that it is one thread (the blocks of ``rip_env.core.BLOCK`` envs are
+too few to share). ``threads_in_use`` says which kernel the steps between probes run. Without
+JIT (``NUMBA_DISABLE_JIT=1``) the results are the same, much slower, on one thread.
 
 Memory: each env's batch state is under 1 KiB, plus its private single env.
 
@@ -46,6 +51,7 @@ both.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from typing import Any, cast
 
@@ -63,14 +69,30 @@ from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinit
 from rip_env.disturbances import INFO_KEYS, Disturbances
 from rip_env.env import RotaryPendulumExtensibleEnv, episode_steps
 from rip_env.extension import parse_extension
+from rip_env.faster_of import FasterOf
 from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.dynamics import current_decay
 from rip_env.params import K_IMAX, K_TAU_I, PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import sensor_coefficients
-from rip_env.simd import compile_wide
+from rip_env.simd import compile_wide, compiled_entry
 from rip_env.task import evaluate
 
 _PER_ENV_OPTIONS = ("extension", "params", "randomize", "sensors")
+
+AUTO_MIN_ENVS = 1024
+"""Fewest envs for which ``parallel="auto"`` times the threaded kernel at all (4 blocks of
+``rip_env.core.BLOCK``); below, one thread."""
+
+
+def _threads_available() -> bool:
+    """Whether threads can pay: JIT on, numba set to two or more threads and the process
+    allowed on two or more CPUs."""
+    import numba
+
+    if numba.config.DISABLE_JIT or numba.get_num_threads() < 2:
+        return False
+    affinity = getattr(os, "sched_getaffinity", None)
+    return affinity is None or len(affinity(0)) >= 2
 
 # Rows of the per-step info array (rip_env.core.write_info) and the info key of each.
 _INFO_ROWS: tuple[tuple[str, slice | int], ...] = (
@@ -117,7 +139,9 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         ``None`` or ``"rgb_array"``: ``render()`` returns a list of N frames, one per env, of
         the single env's drawing (as ``CartPoleVectorEnv``); needs pygame.
     parallel
-        Run the env loop on numba's threads (module docstring); default one thread.
+        ``True``: run the env loop on numba's threads; ``False``: on the calling thread;
+        ``"auto"`` (default): whichever of the two is faster, timed while stepping (module
+        docstring).
 
     Spaces: ``single_action_space`` ``Box(-i_max, i_max, (1,))`` and ``action_space`` its batch
     (N, 1); observations (N, 6) or (N, 4) float32 in the single env's layout. Rewards are
@@ -160,7 +184,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         init_noise: float = 0.05,
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
-        parallel: bool = False,
+        parallel: bool | str = "auto",
         episode_seconds: float | None = EPISODE_SECONDS,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -177,8 +201,10 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             raise InvalidOptionError(
                 f"render_mode: expected None or 'rgb_array', found {render_mode!r}"
             )
-        if not isinstance(parallel, bool):
-            raise InvalidOptionError(f"parallel: expected True or False, found {parallel!r}")
+        if not (isinstance(parallel, bool) or parallel == "auto"):
+            raise InvalidOptionError(
+                f"parallel: expected True, False or 'auto', found {parallel!r}"
+            )
         n = int(num_envs)
         self.num_envs = n
         self.render_mode = render_mode
@@ -250,9 +276,32 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._mask.flags.writeable = False
         self._info_masks = {"_" + key: self._mask for key, _ in _INFO_ROWS}
         self.parallel = parallel
-        self._kernel = batch_step_parallel if parallel else batch_step
-        self._compiled = False  # compiled (or loaded) with rip_env.simd.compile_wide
+        # The batch kernels the steps may run (two: parallel="auto"), compiled (or loaded) at
+        # the first step with rip_env.simd.compile_wide; then _call runs them: their compiled
+        # code (rip_env.simd.compiled_entry), through a FasterOf for two.
+        if parallel == "auto" and n >= AUTO_MIN_ENVS and _threads_available():
+            self._kernels: tuple[Any, ...] = (batch_step, batch_step_parallel)
+        else:
+            self._kernels = (batch_step_parallel if parallel is True else batch_step,)
+        self._call: Any = None
         self._default_episodes()
+
+    _faster_of_options: dict[str, Any] = {}
+    """Keyword arguments of the ``FasterOf`` of ``parallel="auto"`` (tests set them)."""
+
+    @property
+    def threads_in_use(self) -> bool:
+        """Whether the steps run on numba's threads: ``parallel=True``, or ``"auto"`` where its
+        last timing found the threads faster (module docstring; False before the first step)."""
+        if isinstance(self._call, FasterOf):
+            return self._call.chosen == 1
+        return self._kernels == (batch_step_parallel,)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # compiled code does not pickle: a copy compiles (loads) its kernels at its first step
+        state = self.__dict__.copy()
+        state["_call"] = None
+        return state
 
     def _default_episodes(self) -> None:
         """Cache what a reset without options gives each env, for the batched autoreset.
@@ -510,9 +559,38 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         term = np.empty(n, dtype=np.bool_)
         trunc = np.empty(n, dtype=np.bool_)
         info = np.empty((N_INFO, n))
-        # Envs done at the previous step (self._prev_done, which the kernel then overwrites
-        # with this step's terminations and truncations) reset in this call.
-        args = (
+        args = self._kernel_args(obs, rew, term, trunc, info)
+        if self._call is None:
+            self._compile(args)
+        if self._disturbed:
+            return self._step_disturbed(args, obs, rew, term, trunc, info)
+        n_reset = self._call(*args)
+        if n_reset < 0:
+            self._check_finite()
+        if n_reset and not self._all_fast:
+            self._autoreset_slow(n_reset, obs, info)
+        return obs, rew, term, trunc, self._info_dict(info)
+
+    def _compile(self, args: tuple[Any, ...]) -> None:
+        """Compile (or load) the batch kernels for the types of ``args`` and set ``_call``."""
+        entries = []
+        for kernel in self._kernels:
+            compile_wide(kernel, args)
+            entries.append(compiled_entry(kernel, args))
+        self._call = FasterOf(*entries, **self._faster_of_options) if len(entries) == 2 else entries[0]
+
+    def _kernel_args(
+        self,
+        obs: NDArray[np.float32],
+        rew: NDArray[np.float64],
+        term: NDArray[np.bool_],
+        trunc: NDArray[np.bool_],
+        info: NDArray[np.float64],
+    ) -> tuple[Any, ...]:
+        """The arguments of a batch step (``rip_env.core.batch_step``) writing into these
+        output arrays. Envs done at the previous step (``_prev_done``, which the kernel then
+        overwrites with this step's terminations and truncations) reset in that call."""
+        return (
             self._prev_done, self._inputs, self._c, self._decay, self._sc, self._x, self._ext,
             self._current, self._steps, self._pcg, self._out, self._held, self._delay,
             self._times, self._values, self._n_points, self._wave, self._h, self._n_sub,
@@ -521,17 +599,6 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
             self._x_fixed, self._c0, self._decay0, self._sc0, self._delay0, self._times0,
             self._values0, self._n_points0, self._wave0, self._target0,
         )
-        if not self._compiled:
-            compile_wide(self._kernel, args)
-            self._compiled = True
-        if self._disturbed:
-            return self._step_disturbed(args, obs, rew, term, trunc, info)
-        n_reset = self._kernel(*args)
-        if n_reset < 0:
-            self._check_finite()
-        if n_reset and not self._all_fast:
-            self._autoreset_slow(n_reset, obs, info)
-        return obs, rew, term, trunc, self._info_dict(info)
 
     def _step_disturbed(
         self,
@@ -573,7 +640,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
                 self._inputs[0, k] += offset
             if plan.sensors:
                 sensed.append((k, plan, (float(self._last[0, k]), float(self._last[1, k]))))
-        n_reset = self._kernel(*args)
+        n_reset = self._call(*args)
         for k, plan, (prev1, prev2) in sensed:
             src = self._held if self._delay[k] else self._out
             reading = (float(src[0, k]), float(src[1, k]), float(src[2, k]), float(src[3, k]))

@@ -34,6 +34,7 @@ def test_batch_step_is_vectorized() -> None:
         "RotaryPendulumExtensible-v0", num_envs=8, vectorization_mode="vector_entry_point"
     ).unwrapped
     env._kernel = fresh
+    env._kernels = (fresh,)
     env.reset(seed=0)
     env.step(np.zeros((8, 1), dtype=np.float32))
     asm = fresh.inspect_asm(fresh.signatures[0])

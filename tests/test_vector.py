@@ -215,6 +215,73 @@ def test_parallel_kernel_gives_the_same_results() -> None:
             np.testing.assert_array_equal(r1[4][key], r2[4][key])
 
 
+def test_auto_threads_switching_every_step_gives_the_same_results() -> None:
+    # parallel="auto" may change kernels at any step (rip_env.faster_of): here it alternates
+    # at every step, through autoresets, against one thread.
+    from rip_env.core import batch_step, batch_step_parallel
+    from rip_env.faster_of import FasterOf
+
+    vec_s = _make_vec(num_envs=8, episode_seconds=0.05, parallel=False)
+    vec_a = _make_vec(num_envs=8, episode_seconds=0.05, parallel=False)
+    vec_a._kernels = (batch_step, batch_step_parallel)
+    vec_a._faster_of_options = {"probe": 1, "every": 0}
+    o1, _ = vec_s.reset(seed=4)
+    o2, _ = vec_a.reset(seed=4)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(6)
+    for _ in range(150):
+        a = rng.uniform(-4, 4, size=(8, 1))
+        r1, r2 = vec_s.step(a), vec_a.step(a)
+        for x1, x2 in zip(r1[:4], r2[:4]):
+            np.testing.assert_array_equal(x1, x2)
+        for key in r1[4]:
+            np.testing.assert_array_equal(r1[4][key], r2[4][key])
+    assert isinstance(vec_a._call, FasterOf)
+    assert vec_a._call.probes == 75  # each kernel ran 75 of the 150 steps
+
+
+def test_auto_threads_only_from_auto_min_envs(monkeypatch: pytest.MonkeyPatch) -> None:
+    import rip_env.vector as vector
+    from rip_env.core import batch_step, batch_step_parallel
+    from rip_env.faster_of import FasterOf
+
+    small = _make_vec(num_envs=8)
+    assert small.parallel == "auto" and small._kernels == (batch_step,)
+    assert not small.threads_in_use
+    assert _make_vec(num_envs=8, parallel=True).threads_in_use
+    monkeypatch.setattr(vector, "AUTO_MIN_ENVS", 8)
+    monkeypatch.setattr(vector, "_threads_available", lambda: True)
+    auto = _make_vec(num_envs=8)
+    assert auto._kernels == (batch_step, batch_step_parallel)
+    auto.reset(seed=0)
+    auto.step(np.zeros((8, 1)))
+    assert isinstance(auto._call, FasterOf)
+    assert not auto.threads_in_use  # one thread until a probe finds the threads faster
+    monkeypatch.setattr(vector, "_threads_available", lambda: False)
+    assert _make_vec(num_envs=8)._kernels == (batch_step,)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copy_of_an_auto_threads_env_steps_alike(how: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    # its compiled code and timing state stay behind; the copy compiles (loads) its own
+    import copy
+    import pickle
+
+    import rip_env.vector as vector
+
+    monkeypatch.setattr(vector, "AUTO_MIN_ENVS", 4)
+    monkeypatch.setattr(vector, "_threads_available", lambda: True)
+    vec = _make_vec(num_envs=4, episode_seconds=0.04)
+    vec.reset(seed=2)
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        vec.step(rng.uniform(-4, 4, size=(4, 1)))
+    twin = copy.deepcopy(vec) if how == "deepcopy" else pickle.loads(pickle.dumps(vec))
+    assert twin._call is None and vec._call is not None
+    for a in rng.uniform(-4, 4, size=(80, 4, 1)):
+        np.testing.assert_array_equal(vec.step(a)[0], twin.step(a)[0])
+
+
 @pytest.mark.parametrize("how", ["deepcopy", "pickle"])
 def test_a_copy_draws_from_its_own_generators(how: str) -> None:
     # The kernel draws through addresses of the envs' generators (rip_env.bitgen): a copy must
@@ -291,7 +358,8 @@ def test_step_before_reset_raises() -> None:
         ({"extension": [0.0, 0.1]}, r"extension: expected one value for all envs or a list of 4, found a list of 2"),
         ({"max_episode_steps": 0}, r"max_episode_steps: expected None or an integer >= 1, found 0"),
         ({"render_mode": "human"}, r"render_mode: expected None or .rgb_array., found .human."),
-        ({"parallel": 1}, r"parallel: expected True or False, found 1"),
+        ({"parallel": 1}, r"parallel: expected True, False or 'auto', found 1"),
+        ({"parallel": "fast"}, r"parallel: expected True, False or 'auto', found 'fast'"),
         ({"task": "swing"}, r"task: expected one of"),
     ],
 )
