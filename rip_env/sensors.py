@@ -169,8 +169,8 @@ def sample(
 
 
 def _entry_points(stamp: str) -> tuple[Any, Any]:
-    """Build the cached ``measure`` (``stamp``: the source of ``rip_env.vecmath``, which it
-    compiles in; see ``rip_env.jitcache``)."""
+    """Build the cached ``measure`` and ``measure_uniform`` (``stamp``: the source of
+    ``rip_env.vecmath``, which they compile in; see ``rip_env.jitcache``)."""
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def measure(
@@ -191,7 +191,26 @@ def _entry_points(stamp: str) -> tuple[Any, Any]:
             sensor_tuple(sc), x[0], x[2], current, extension, noise
         )
 
-    return measure
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def measure_uniform(
+        sc: NDArray[np.float64],
+        x: NDArray[np.float64],
+        current: float,
+        extension: float,
+        u: float,
+        out: NDArray[np.float64],
+    ) -> None:
+        """``measure`` with the noise Φ⁻¹(u) of a uniform draw u ∈ [0, 1) (``normal_quantile``).
+
+        The simulated backend's reset calls this rather than ``normal_quantile`` from Python,
+        which would compile it afresh in every process (it is not cached on its own).
+        """
+        stamp  # noqa: B018  (part of numba's cache key)
+        out[0], out[1], out[2], out[3] = sample(
+            sensor_tuple(sc), x[0], x[2], current, extension, normal_quantile(u)
+        )
+
+    return measure, measure_uniform
 
 
-measure = _entry_points(source_stamp(vecmath))
+measure, measure_uniform = _entry_points(source_stamp(vecmath))

@@ -71,12 +71,7 @@ from rip_env.env import RotaryPendulumExtensibleEnv, episode_steps
 from rip_env.extension import parse_extension
 from rip_env.faster_of import FasterOf
 from rip_env.errors import InvalidActionError, InvalidOptionError
-from rip_env.dynamics import current_decay as _current_decay_kernel
-
-# From Python, the uncompiled function: compiling the kernel for these few calls took 0.4-0.5 s
-# of a cold first vector step, and both evaluate the C library's exp (the vector env equals the
-# single env bit for bit, tests/test_vector.py).
-current_decay = getattr(_current_decay_kernel, "py_func", _current_decay_kernel)
+from rip_env.dynamics import current_decay
 from rip_env.params import K_IMAX, K_TAU_I, PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import sensor_coefficients
 from rip_env.simd import compile_wide, compiled_entry

@@ -223,22 +223,15 @@ def test_replace_validates_and_rejects_unknown_fields() -> None:
         SensorParams().replace(delay_samples=3)
 
 
-def test_a_reset_measures_the_quantile_of_the_next_uniform() -> None:
-    # The simulated backend's reset measures through sim_step with no physics steps (the kernel
-    # its steps compile anyway): same bits as measure(normal_quantile(u)) with u the generator's
-    # next uniform, and the generator advanced by exactly that draw.
-    from rip_env.backends.sim import SimBackend
-    from rip_env.params import PlantParams
+def test_measure_uniform_equals_measure_of_the_quantile() -> None:
+    # The simulated backend's reset measures through measure_uniform (a cached kernel) instead
+    # of calling normal_quantile from Python: same bits as measure(normal_quantile(u)).
+    from rip_env.sensors import measure_uniform
 
-    sensors = SensorParams()
-    sc = sensor_coefficients(sensors)
-    backend = SimBackend(PlantParams(), sensors, control_dt=1e-3, physics_dt=1e-3)
+    sc = sensor_coefficients(SensorParams())
     x = np.array([0.3, -1.0, 0.02, 0.5])
-    for seed in range(20):
-        rng, twin = np.random.default_rng(seed), np.random.default_rng(seed)
-        m = backend.reset(rng, x, 0.25)
-        expected = np.zeros(4)
-        measure(sc, x, 0.0, 0.25, normal_quantile(twin.random()), expected)
-        got = np.array([m.theta1, m.theta2, m.current, m.extension])
-        assert got.tobytes() == expected.tobytes(), seed
-        assert rng.random() == twin.random()
+    for u in (0.0, 1e-300, 0.01, 0.3, 0.5, 0.97, 1.0 - 2.0**-53):
+        a, b = np.zeros(4), np.zeros(4)
+        measure(sc, x, 0.7, 0.25, normal_quantile(u), a)
+        measure_uniform(sc, x, 0.7, 0.25, u, b)
+        assert a.tobytes() == b.tobytes(), u

@@ -23,7 +23,7 @@ from rip_env.bitgen import generator_pointers
 from rip_env.core import sim_step
 from rip_env.errors import InvalidOptionError
 from rip_env.params import PlantParams, SensorParams, kernel_coefficients
-from rip_env.sensors import sensor_coefficients
+from rip_env.sensors import measure_uniform, sensor_coefficients
 
 def substeps(control_dt: float, physics_dt: float) -> int:
     """Physics steps per control period; raises unless control_dt is an integer multiple."""
@@ -123,12 +123,7 @@ class SimBackend:
         self._ext[:] = (extension, 0.0, 0.0)
         self._current = 0.0
         self._steps = 0
-        # The first measurement: sim_step with no physics steps is the sensor kernel with the
-        # generator's next uniform (the kernel a step compiles anyway; no delay at a reset).
-        sim_step(
-            self._c, self._sc, self._x, self._ext, 0.0, 0.0, extension, self.physics_dt, 0,
-            self._rng_fn, self._rng_state, self._out, self._prev, False,
-        )
+        measure_uniform(self._sc, self._x, self._current, self._ext[0], rng.random(), self._out)
         self._prev[:] = self._out
         o = self._out
         return Measurement(0.0, float(o[0]), float(o[1]), float(o[2]), float(o[3]), 0)
