@@ -4,9 +4,10 @@ The vector env's batch step exists twice (``rip_env.core.batch_step`` on one thr
 ``batch_step_parallel`` on numba's threads) with bit-identical results, and which of them is
 faster depends on what else the machine is doing, which no rule fixed in advance can know.
 Measured on a 2-core VM (``benchmarks/perf_env.py``, ``threads`` and ``contention`` rows):
-with the machine to itself the threads make a step at 4096 envs 1.2-1.8× faster; with a second
-process stepping its own vector env at the same time they make it about 2× slower than one
-thread, because each process's threads wait for cores the other one holds.
+with the machine to itself the threads make a step at 4096 and 16384 envs 1.2-1.8× faster;
+two processes stepping a vector env each on threads at the same time make 4-11× fewer steps
+than with one thread each, because each process's threads wait at the end of every step for a
+thread the other process has taken the core from.
 
 ``FasterOf`` calls the two kernels alternately for ``probe`` calls each, keeps the one whose
 median call took less (the second one only if it is faster by more than ``margin``) and runs

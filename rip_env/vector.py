@@ -33,13 +33,16 @@ observation with reward 0, ``terminated = truncated = False`` and its reset info
 With ``parallel=True`` the env loop runs on numba's threads (``NUMBA_NUM_THREADS``, default
 all cores); with ``parallel=False`` on the calling thread alone. The envs are independent, so
 the results do not depend on the thread count. Which is faster depends on the machine's load:
-on a 2-core VM with the machine to itself the threads made a step at 4096 envs 1.2-1.8×
-faster, while with a second process stepping its own vector env they made it about 2× slower
-(``benchmarks/perf_env.py``). The default, ``parallel="auto"``, therefore times both kernels in
-turn and runs the faster (``rip_env.faster_of.FasterOf``: a few steps of each every 2000
-steps), from ``AUTO_MIN_ENVS`` envs up and where numba has two or more threads and the process
+on a 2-core VM with the machine to itself the threads made a step at 4096 and 16384 envs
+1.2-1.8× faster, while two processes stepping a vector env each on them at once made 4-11×
+fewer steps than with one thread each (``benchmarks/perf_env.py``, threads and contention rows).
+The default, ``parallel="auto"``, therefore times both kernels in turn and runs the faster
+(``rip_env.faster_of.FasterOf``: 8 steps of each, again after 1000 steps and ever more rarely
+while the choice holds, at once when the steps slow down), from ``AUTO_MIN_ENVS`` envs up and
+where numba has two or more threads and the process
 two or more CPUs; below that it is one thread (the blocks of ``rip_env.core.BLOCK`` envs are
-too few to share). ``threads_in_use`` says which kernel the steps between probes run. Without
+too few to share); its first step then compiles (or loads from numba's cache) both kernels.
+``threads_in_use`` says which kernel the steps between probes run. Without
 JIT (``NUMBA_DISABLE_JIT=1``) the results are the same, much slower, on one thread.
 
 Memory: each env's batch state is under 1 KiB, plus its private single env.

@@ -77,7 +77,10 @@ def test_a_slowdown_of_the_chosen_kernel_probes_at_once() -> None:
     costs[0] = 3.5
     for k in range(2):
         f(k)
-    assert f.probes == 2 and log == [0, 0, 0, 0, 0]
+    costs[0] = 2.0
+    for k in range(4):
+        f(k)
+    assert log == [0] * 9  # no probe (it would have run the other kernel)
 
 
 def test_probes_grow_rarer_while_the_choice_holds() -> None:
