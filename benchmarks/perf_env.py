@@ -24,9 +24,10 @@ same process, so the ratios do not depend on the machine's speed (only on its lo
 - threads: ``parallel=True`` and ``parallel="auto"`` (the default: the faster of the two
   kernels, timed while stepping, ``rip_env.faster_of``) against one thread at N = 4096 and
   16384, timed alternately; for the auto env also the share of its steps run on the threads.
-- contention: two processes, each stepping its own vector env of 4096 envs for the same
-  seconds, with ``parallel=False``, ``True`` and ``"auto"`` in turn; their summed env-steps/s
-  against the one-thread pair (what the threads cost when the cores are not the process's own).
+- contention: two processes, each stepping its own vector env of 4096 envs at the same time,
+  with ``parallel=False``, ``True`` and ``"auto"`` taking turns in time slots (both processes in
+  the same mode in each slot); their summed env-steps/s against the one-thread pair (what the
+  threads cost when the cores are not the process's own).
 - cold start (``benchmarks/cold_start.py``): fresh interpreters with an empty numba cache
   (``NUMBA_CACHE_DIR`` a new temporary folder): first single-env step, first vector step,
   first ``SelfTuningLQR.predict``, each also with that cache filled.
@@ -394,55 +395,63 @@ def _thread_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
 
 _CONTENTION_WORKER = """
 import json, sys, time
-import numpy as np
 from benchmarks.perf_env import _ours
-mode = {"False": False, "True": True, "auto": "auto"}[sys.argv[1]]
-n, start, seconds = int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
-env, act = _ours(n, parallel=mode)
-env.reset(seed=0)
-for _ in range(20):
-    env.step(act)
-while time.time() < start:
-    time.sleep(0.001)
-steps, t0 = 0, time.perf_counter()
-while time.perf_counter() - t0 < seconds:
-    env.step(act)
-    steps += 1
-print(json.dumps({"rate": steps * n / (time.perf_counter() - t0),
-                  "threads": bool(env.unwrapped.threads_in_use)}))
+n, start, slot, rounds = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
+modes = (False, "auto", True)
+envs = [_ours(n, parallel=m) for m in modes]
+for env, act in envs:
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(act)
+steps = [0, 0, 0]
+seconds = [0.0, 0.0, 0.0]
+for r in range(rounds):
+    for i, (env, act) in enumerate(envs):
+        # after the threaded slot a pause, so that no thread of it still spins into the next
+        begin = start + (3 * r + i) * slot + r * slot / 4
+        while time.time() < begin:
+            time.sleep(0.0005)
+        t0 = time.perf_counter()
+        while time.time() < begin + slot:
+            env.step(act)
+            steps[i] += 1
+        seconds[i] += time.perf_counter() - t0
+print(json.dumps({"rates": [s * n / t for s, t in zip(steps, seconds)],
+                  "threads": bool(envs[1][0].unwrapped.threads_in_use)}))
 """
 
 
 def _contention_rows(quick: bool) -> list[dict[str, Any]]:
-    """Two processes stepping vector envs of ``CONTENTION_N`` at once, for each ``parallel``
-    mode (module docstring); each mode's pair starts together after both have warmed up."""
+    """Two processes stepping vector envs of ``CONTENTION_N`` at once (module docstring).
+
+    Each process holds one env per ``parallel`` mode (False, "auto", True) and both step the
+    same mode in the same time slots, the modes taking turns slot by slot over several rounds
+    (a quarter slot's pause after the threaded one), so that a drift of the machine's speed
+    falls on every mode alike."""
+    import json
     import subprocess
 
-    seconds = 2.0 if quick else 6.0
+    slot, rounds = (1.0, 2) if quick else (1.2, 5)
     root = str(Path(__file__).resolve().parent.parent)
     env_vars = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    totals: dict[str, tuple[float, str]] = {}
-    for mode in ("False", "True", "auto"):
-        start = time.time() + 15.0  # time to import, build and warm up (compiled kernels cached)
-        procs = [
-            subprocess.Popen(
-                [sys.executable, "-c", _CONTENTION_WORKER, mode, str(CONTENTION_N), str(start),
-                 str(seconds)],
-                stdout=subprocess.PIPE, text=True, env=env_vars, cwd=root,
-            )
-            for _ in range(2)
-        ]
-        import json
-
-        outs = [json.loads(p.communicate(timeout=300)[0].strip().splitlines()[-1]) for p in procs]
-        totals[mode] = (sum(o["rate"] for o in outs), ", ".join(str(o["threads"]) for o in outs))
-    base = totals["False"][0]
+    start = time.time() + 30.0  # time to import, build and warm up (compiled kernels cached)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _CONTENTION_WORKER, str(CONTENTION_N), str(start), str(slot),
+             str(rounds)],
+            stdout=subprocess.PIPE, text=True, env=env_vars, cwd=root,
+        )
+        for _ in range(2)
+    ]
+    outs = [json.loads(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in procs]
+    totals = [sum(o["rates"][i] for o in outs) for i in range(3)]
     rows = []
-    for mode, label in (("True", "parallel=True"), ("auto", "parallel='auto' (default)")):
+    for i, label in ((2, "parallel=True"), (1, "parallel='auto' (default)")):
         rows.append(_row(
-            f"contention: 2 processes x {CONTENTION_N} envs, {label}", totals[mode][0],
-            "env-steps/s (sum)", baseline="the same pair, one thread each", baseline_value=base,
-            ratio=totals[mode][0] / base, threads_at_end=totals[mode][1],
+            f"contention: 2 processes x {CONTENTION_N} envs, {label}", totals[i],
+            "env-steps/s (sum)", baseline="the same pair, one thread each",
+            baseline_value=totals[0], ratio=totals[i] / totals[0],
+            **({"threads_at_end": ", ".join(str(o["threads"]) for o in outs)} if i == 1 else {}),
         ))
     return rows
 

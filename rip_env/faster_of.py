@@ -9,15 +9,21 @@ two processes stepping a vector env each on threads at the same time make 4-11×
 than with one thread each, because each process's threads wait at the end of every step for a
 thread the other process has taken the core from.
 
-``FasterOf`` calls the two kernels alternately for ``probe`` calls each, keeps the one whose
-median call took less (the second one only if it is faster by more than ``margin``) and runs
-it; it times both again after ``every`` calls (twice as many after each probe that kept the
+``FasterOf`` calls the two kernels alternately for ``probe`` calls each (fewer where the
+second one's first two calls both took more than ``slowdown`` times the first one's median),
+keeps the one whose median call took less (the second one only if it is faster by more than
+``margin``) and runs it; it times both again after ``every`` calls (twice as many after each probe that kept the
 same kernel, up to ``BACKOFF`` × ``every``: probing the slower kernel costs too, most of all
 where the threads compete with another process), or at once when ``slow_calls`` calls in a
-row took more than ``slowdown`` times the chosen kernel's probe median (another process has
-started competing for the cores: the cost of a wrong choice stays a few calls). Timing a call
-costs two clock reads, well under a microsecond against the hundreds a batch step takes at
-the sizes where this is used. Since the kernels give the same results, which one ran never
+row of the second kernel, once chosen, took more than ``slowdown`` times its probe median
+(another process has started competing for the cores: the cost of a wrong choice stays a few
+calls). The first kernel is the safe one and is not watched: one thread slows down a little
+when another process competes, and a probe then would only slow that process down in turn
+(two processes watching both kernels set off each other's probes). Timing a call costs two
+clock reads, well under a microsecond against the hundreds a batch step takes at the sizes
+where this is used. In ``benchmarks/perf_env.py`` (2-core VM, 2026-12-24) two processes on
+``parallel="auto"`` made 0.97-1.05 of the steps of two on one thread, two on
+``parallel=True`` 0.09; alone, auto ran the threads, 1.5-1.8× one thread. Since the kernels give the same results, which one ran never
 shows in them.
 """
 
@@ -43,7 +49,7 @@ chosen: the first is the safer one (one thread loses little where threads would 
 threads on shared cores lose much more, module docstring)."""
 
 SLOWDOWN = 1.5
-"""A call of the chosen kernel slower than this × its probe median counts as slow."""
+"""A call of the second kernel, chosen, slower than this × its probe median counts as slow."""
 
 SLOW_CALLS = 4
 """Slow calls in a row that start a probe at once."""
@@ -101,6 +107,8 @@ class FasterOf:
     def __call__(self, *args: Any) -> Any:
         if self._left > 0:
             self._left -= 1
+            if self.chosen == 0:
+                return self.kernels[0](*args)
             start = self._clock()
             result = self.kernels[self.chosen](*args)
             if self._clock() - start > self._limit:
@@ -116,8 +124,14 @@ class FasterOf:
         start = self._clock()
         result = self.kernels[which](*args)
         self._times[which].append(self._clock() - start)
-        if len(t0) == len(t1) == self.probe:
-            m0, m1 = sorted(t0)[self.probe // 2], sorted(t1)[self.probe // 2]
+        # A second kernel whose every call so far took more than slowdown × the first's median
+        # will not be chosen: the probe ends early (where threads compete with another process,
+        # each of their calls costs that process too).
+        hopeless = (
+            which == 1 and len(t1) >= 2 and min(t1) > self.slowdown * sorted(t0)[len(t0) // 2]
+        )
+        if hopeless or len(t0) == len(t1) == self.probe:
+            m0, m1 = sorted(t0)[len(t0) // 2], sorted(t1)[len(t1) // 2]
             chosen = 1 if m1 < (1.0 - self.margin) * m0 else 0
             if self.probes == 0 or chosen != self.chosen or self._restart:
                 self.interval = self.every

@@ -67,20 +67,41 @@ def test_a_slowdown_of_the_chosen_kernel_probes_at_once() -> None:
     for k in range(3 + 4 + 2):
         f(k)
     assert log == [1, 1, 1, 0, 1, 0, 1, 0, 0] and f.chosen == 0 and f.probes == 2
-    # slow calls that are not in a row do not count
-    costs[0] = 3.5  # over 1.5 × 2.0
+    # the first kernel, chosen, is not watched: no probe however slow it gets
+    costs[0] = 50.0
     log.clear()
-    for k in range(2):
+    for k in range(10):
         f(k)
-    costs[0] = 2.0
-    f(0)
-    costs[0] = 3.5
-    for k in range(2):
+    assert log == [0] * 10 and f.probes == 2
+
+
+def test_a_hopeless_second_kernel_ends_the_probe_early() -> None:
+    clock, log = _Clock(), []
+    costs = [1.0, 1.6]  # more than slowdown × the first's median
+    f = FasterOf(*_pair(clock, costs, log), probe=8, every=5, slowdown=1.5, clock=clock)
+    for k in range(4 + 5):
         f(k)
-    costs[0] = 2.0
+    assert log == [0, 1, 0, 1] + [0] * 5 and f.chosen == 0 and f.probes == 1
+    costs[1] = 1.4  # slower, but not hopeless: the probe goes to its end
+    log.clear()
+    for k in range(16):
+        f(k)
+    assert log == [0, 1] * 8 and f.chosen == 0 and f.probes == 2
+
+
+def test_slow_calls_must_be_in_a_row() -> None:
+    clock, log = _Clock(), []
+    costs = [2.0, 1.0]
+    f = FasterOf(*_pair(clock, costs, log), probe=2, every=100, slowdown=1.5, slow_calls=3,
+                 clock=clock)
     for k in range(4):
         f(k)
-    assert log == [0] * 9  # no probe (it would have run the other kernel)
+    assert f.chosen == 1
+    log.clear()
+    for cost in (2.0, 2.0, 1.0, 2.0, 2.0, 1.0, 1.0, 1.0, 1.0):
+        costs[1] = cost
+        f(0)
+    assert log == [1] * 9 and f.probes == 1  # a probe would have run the other kernel
 
 
 def test_probes_grow_rarer_while_the_choice_holds() -> None:
