@@ -396,13 +396,15 @@ def _thread_rows(repeats: int, quick: bool) -> list[dict[str, Any]]:
 _CONTENTION_WORKER = """
 import json, sys, time
 from benchmarks.perf_env import _ours
-n, start, slot, rounds = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), int(sys.argv[4])
+n, slot, rounds = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
 modes = (False, "auto", True)
 envs = [_ours(n, parallel=m) for m in modes]
 for env, act in envs:
     env.reset(seed=0)
     for _ in range(20):
         env.step(act)
+print("ready", flush=True)
+start = float(sys.stdin.readline())
 steps = [0, 0, 0]
 seconds = [0.0, 0.0, 0.0]
 for r in range(rounds):
@@ -434,15 +436,21 @@ def _contention_rows(quick: bool) -> list[dict[str, Any]]:
     slot, rounds = (1.0, 2) if quick else (1.2, 5)
     root = str(Path(__file__).resolve().parent.parent)
     env_vars = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    start = time.time() + 30.0  # time to import, build and warm up (compiled kernels cached)
     procs = [
         subprocess.Popen(
-            [sys.executable, "-c", _CONTENTION_WORKER, str(CONTENTION_N), str(start), str(slot),
-             str(rounds)],
-            stdout=subprocess.PIPE, text=True, env=env_vars, cwd=root,
+            [sys.executable, "-c", _CONTENTION_WORKER, str(CONTENTION_N), str(slot), str(rounds)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env_vars, cwd=root,
         )
         for _ in range(2)
     ]
+    for p in procs:  # each has built and warmed up its envs
+        if p.stdout is None or p.stdout.readline().strip() != "ready":
+            raise RuntimeError("contention: a worker process did not start")
+    start = f"{time.time() + 0.5}\n"
+    for p in procs:  # both get the same start time before either begins
+        assert p.stdin is not None
+        p.stdin.write(start)
+        p.stdin.flush()
     outs = [json.loads(p.communicate(timeout=600)[0].strip().splitlines()[-1]) for p in procs]
     totals = [sum(o["rates"][i] for o in outs) for i in range(3)]
     rows = []

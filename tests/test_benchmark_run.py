@@ -267,3 +267,17 @@ def test_perf_env_anchors_time_gymnax_and_envpool_when_installed(monkeypatch: py
         assert r["name"] == "anchors: vector env N=3" and r["value"] == rows[0]["value"] > 0
         assert r["baseline_value"] > 0 and r["ratio"] == pytest.approx(r["value"] / r["baseline_value"])
         assert 0 < r["cpu_per_wall"] <= 2.5 and "skipped" not in r
+
+
+def test_perf_env_contention_rows_run(monkeypatch: pytest.MonkeyPatch) -> None:
+    # two worker processes, 8 envs each, every mode in its slots (figures not checked: timing)
+    from benchmarks import perf_env
+
+    monkeypatch.setattr(perf_env, "CONTENTION_N", 8)
+    rows = perf_env._contention_rows(quick=True)
+    assert [r["name"] for r in rows] == [
+        "contention: 2 processes x 8 envs, parallel=True",
+        "contention: 2 processes x 8 envs, parallel='auto' (default)",
+    ]
+    assert all(r["value"] > 0 and r["baseline_value"] > 0 for r in rows)
+    assert rows[1]["threads_at_end"] == "False, False"  # 8 envs: below AUTO_MIN_ENVS
