@@ -34,16 +34,16 @@ With ``parallel=True`` the env loop runs on numba's threads (``NUMBA_NUM_THREADS
 all cores); with ``parallel=False`` on the calling thread alone. The envs are independent, so
 the results do not depend on the thread count. Which is faster depends on the machine's load:
 on a 2-core VM with the machine to itself the threads made a step at 4096 and 16384 envs
-1.2-1.8× faster, while two processes stepping a vector env each on them at once made 4-11×
-fewer steps than with one thread each (``benchmarks/perf_env.py``, threads and contention rows).
+1.1-1.9× faster, while two processes stepping a vector env each on them at once made 0.02-0.37
+of the steps of two on one thread (``benchmarks/perf_env.py``, threads and contention rows).
 The default, ``parallel="auto"``, therefore times both kernels in turn and runs the faster
 (``rip_env.faster_of.FasterOf``: 8 steps of each, again after 1000 steps and ever more rarely
-while the choice holds, at once when the steps slow down), from ``AUTO_MIN_ENVS`` envs up and
-where numba has two or more threads and the process
-two or more CPUs; below that it is one thread (the blocks of ``rip_env.core.BLOCK`` envs are
-too few to share); its first step then compiles (or loads from numba's cache) both kernels.
-``threads_in_use`` says which kernel the steps between probes run. Without
-JIT (``NUMBA_DISABLE_JIT=1``) the results are the same, much slower, on one thread.
+while the choice holds, at once when the threaded steps slow down), from ``AUTO_MIN_ENVS``
+envs up and where numba has two or more threads and the process two or more CPUs; below that
+it is one thread (the blocks of ``rip_env.core.BLOCK`` envs are too few to share). Its first
+step then compiles (or loads from numba's cache) both kernels. ``threads_in_use`` says which
+kernel the steps between probes run. Without JIT (``NUMBA_DISABLE_JIT=1``) the results are the
+same, much slower, on one thread.
 
 Memory: each env's batch state is under 1 KiB, plus its private single env.
 
@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import Any, cast
 
 import gymnasium as gym
@@ -71,9 +72,9 @@ from rip_env.bitgen import pcg64_load, pcg64_store
 from rip_env.core import N_INFO, batch_step, batch_step_parallel, first_nonfinite
 from rip_env.disturbances import INFO_KEYS, Disturbances
 from rip_env.env import RotaryPendulumExtensibleEnv, episode_steps
+from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.extension import parse_extension
 from rip_env.faster_of import FasterOf
-from rip_env.errors import InvalidActionError, InvalidOptionError
 from rip_env.dynamics import current_decay
 from rip_env.params import K_IMAX, K_TAU_I, PlantParams, SensorParams, kernel_coefficients
 from rip_env.sensors import sensor_coefficients
@@ -289,7 +290,7 @@ class RotaryPendulumExtensibleVectorEnv(VectorEnv):
         self._call: Any = None
         self._default_episodes()
 
-    _faster_of_options: dict[str, Any] = {}
+    _faster_of_options: Mapping[str, Any] = MappingProxyType({})
     """Keyword arguments of the ``FasterOf`` of ``parallel="auto"`` (tests set them)."""
 
     @property

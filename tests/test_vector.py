@@ -199,20 +199,25 @@ def test_vector_env_equals_gymnasium_sync_vector_env(kwargs: dict[str, Any]) -> 
                 np.testing.assert_array_equal(r1[4][key], r2[4][key], err_msg=key)
 
 
-def test_parallel_kernel_gives_the_same_results() -> None:
-    vec_s = _make_vec(num_envs=8, episode_seconds=0.05)
-    vec_p = _make_vec(num_envs=8, episode_seconds=0.05, parallel=True)
-    o1, _ = vec_s.reset(seed=9)
-    o2, _ = vec_p.reset(seed=9)
+def _assert_same_steps(vec_1: Any, vec_2: Any, seed: int, actions_seed: int, steps: int = 150) -> None:
+    """Reset both with ``seed`` and step them with the same random currents, every output equal."""
+    o1, _ = vec_1.reset(seed=seed)
+    o2, _ = vec_2.reset(seed=seed)
     np.testing.assert_array_equal(o1, o2)
-    rng = np.random.default_rng(5)
-    for _ in range(150):
-        a = rng.uniform(-4, 4, size=(8, 1))
-        r1, r2 = vec_s.step(a), vec_p.step(a)
+    rng = np.random.default_rng(actions_seed)
+    for _ in range(steps):
+        a = rng.uniform(-4, 4, size=(vec_1.num_envs, 1))
+        r1, r2 = vec_1.step(a), vec_2.step(a)
         for x1, x2 in zip(r1[:4], r2[:4]):
             np.testing.assert_array_equal(x1, x2)
         for key in r1[4]:
             np.testing.assert_array_equal(r1[4][key], r2[4][key])
+
+
+def test_parallel_kernel_gives_the_same_results() -> None:
+    vec_s = _make_vec(num_envs=8, episode_seconds=0.05, parallel=False)
+    vec_p = _make_vec(num_envs=8, episode_seconds=0.05, parallel=True)
+    _assert_same_steps(vec_s, vec_p, seed=9, actions_seed=5)
 
 
 def test_auto_threads_switching_every_step_gives_the_same_results() -> None:
@@ -225,17 +230,7 @@ def test_auto_threads_switching_every_step_gives_the_same_results() -> None:
     vec_a = _make_vec(num_envs=8, episode_seconds=0.05, parallel=False)
     vec_a._kernels = (batch_step, batch_step_parallel)
     vec_a._faster_of_options = {"probe": 1, "every": 0}
-    o1, _ = vec_s.reset(seed=4)
-    o2, _ = vec_a.reset(seed=4)
-    np.testing.assert_array_equal(o1, o2)
-    rng = np.random.default_rng(6)
-    for _ in range(150):
-        a = rng.uniform(-4, 4, size=(8, 1))
-        r1, r2 = vec_s.step(a), vec_a.step(a)
-        for x1, x2 in zip(r1[:4], r2[:4]):
-            np.testing.assert_array_equal(x1, x2)
-        for key in r1[4]:
-            np.testing.assert_array_equal(r1[4][key], r2[4][key])
+    _assert_same_steps(vec_s, vec_a, seed=4, actions_seed=6)
     assert isinstance(vec_a._call, FasterOf)
     assert vec_a._call.probes == 75  # each kernel ran 75 of the 150 steps
 
@@ -261,40 +256,31 @@ def test_auto_threads_only_from_auto_min_envs(monkeypatch: pytest.MonkeyPatch) -
     assert _make_vec(num_envs=8)._kernels == (batch_step,)
 
 
+@pytest.mark.parametrize("auto", [False, True])
 @pytest.mark.parametrize("how", ["deepcopy", "pickle"])
-def test_a_copy_of_an_auto_threads_env_steps_alike(how: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    # its compiled code and timing state stay behind; the copy compiles (loads) its own
+def test_a_copy_draws_from_its_own_generators(
+    how: str, auto: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The kernel draws through addresses of the envs' generators (rip_env.bitgen): a copy must
+    # take its own, or it would advance (or, once the original is gone, read freed) state.
+    # With parallel="auto" (``auto``) its compiled code and timing state stay behind too: the
+    # copy compiles (loads) its own.
     import copy
     import pickle
 
     import rip_env.vector as vector
 
-    monkeypatch.setattr(vector, "AUTO_MIN_ENVS", 4)
-    monkeypatch.setattr(vector, "_threads_available", lambda: True)
-    vec = _make_vec(num_envs=4, episode_seconds=0.04)
-    vec.reset(seed=2)
-    rng = np.random.default_rng(3)
-    for _ in range(30):
-        vec.step(rng.uniform(-4, 4, size=(4, 1)))
-    twin = copy.deepcopy(vec) if how == "deepcopy" else pickle.loads(pickle.dumps(vec))
-    assert twin._call is None and vec._call is not None
-    for a in rng.uniform(-4, 4, size=(80, 4, 1)):
-        np.testing.assert_array_equal(vec.step(a)[0], twin.step(a)[0])
-
-
-@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
-def test_a_copy_draws_from_its_own_generators(how: str) -> None:
-    # The kernel draws through addresses of the envs' generators (rip_env.bitgen): a copy must
-    # take its own, or it would advance (or, once the original is gone, read freed) state.
-    import copy
-    import pickle
-
+    if auto:
+        monkeypatch.setattr(vector, "AUTO_MIN_ENVS", 4)
+        monkeypatch.setattr(vector, "_threads_available", lambda: True)
     vec = _make_vec(num_envs=4, episode_seconds=0.04)
     vec.reset(seed=3)
     rng = np.random.default_rng(1)
     for _ in range(30):
         vec.step(rng.uniform(-4, 4, size=(4, 1)))
     twin = copy.deepcopy(vec) if how == "deepcopy" else pickle.loads(pickle.dumps(vec))
+    assert twin._call is None and vec._call is not None
+    assert len(twin._kernels) == (2 if auto else 1)
     actions = rng.uniform(-4, 4, size=(600, 4, 1))  # autoresets and noise refills included
     first = [vec.step(a)[0] for a in actions]
     del vec
