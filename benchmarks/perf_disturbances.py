@@ -53,8 +53,9 @@ def _single_rate(disturbances: list[dict[str, Any]] | None, steps: int) -> float
 
 
 def _vector_rate(disturbances: list[dict[str, Any]] | None, n: int, steps: int) -> float:
+    # one thread, so that the overhead of disturbances is not mixed with parallel="auto"'s choice
     vec = gym.make_vec(rip_env.ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                       episode_seconds=None)
+                       episode_seconds=None, parallel=False)
     vec.reset(seed=0, options={"disturbances": disturbances} if disturbances else None)
     a = np.zeros((n, 1))
     vec.step(a)
