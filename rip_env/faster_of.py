@@ -3,28 +3,29 @@
 The vector env's batch step exists twice (``rip_env.core.batch_step`` on one thread,
 ``batch_step_parallel`` on numba's threads) with bit-identical results, and which of them is
 faster depends on what else the machine is doing, which no rule fixed in advance can know.
-Measured on a 2-core VM (``benchmarks/perf_env.py``, ``threads`` and ``contention`` rows):
-with the machine to itself the threads make a step at 4096 and 16384 envs 1.2-1.8× faster;
-two processes stepping a vector env each on threads at the same time make 4-11× fewer steps
-than with one thread each, because each process's threads wait at the end of every step for a
-thread the other process has taken the core from.
+Measured on a 2-core VM (``benchmarks/perf_env.py``, ``threads`` and ``contention`` rows,
+2026-12-24): with the machine to itself the threads made a step at 4096 and 16384 envs 1.1-1.9×
+faster; two processes stepping a vector env each on threads at the same time made 0.02-0.37
+of the steps of two on one thread, because each process's threads wait at the end of every
+step for a thread the other process has taken the core from.
 
 ``FasterOf`` calls the two kernels alternately for ``probe`` calls each (fewer where the
 second one's first two calls both took more than ``slowdown`` times the first one's median),
 keeps the one whose median call took less (the second one only if it is faster by more than
-``margin``) and runs it; it times both again after ``every`` calls (twice as many after each probe that kept the
-same kernel, up to ``BACKOFF`` × ``every``: probing the slower kernel costs too, most of all
-where the threads compete with another process), or at once when ``slow_calls`` calls in a
-row of the second kernel, once chosen, took more than ``slowdown`` times its probe median
-(another process has started competing for the cores: the cost of a wrong choice stays a few
-calls). The first kernel is the safe one and is not watched: one thread slows down a little
-when another process competes, and a probe then would only slow that process down in turn
-(two processes watching both kernels set off each other's probes). Timing a call costs two
-clock reads, well under a microsecond against the hundreds a batch step takes at the sizes
-where this is used. In ``benchmarks/perf_env.py`` (2-core VM, 2026-12-24) two processes on
-``parallel="auto"`` made 0.97-1.05 of the steps of two on one thread, two on
-``parallel=True`` 0.09; alone, auto ran the threads, 1.5-1.8× one thread. Since the kernels give the same results, which one ran never
-shows in them.
+``margin``) and runs it. It times both again after ``every`` calls (twice as many after each
+probe that kept the same kernel, up to ``BACKOFF`` × ``every``: probing the slower kernel
+costs too, most of all where the threads compete with another process), or at once when
+``slow_calls`` calls in a row of the second kernel, once chosen, took more than ``slowdown``
+times its probe median (another process has started competing for the cores: the cost of a
+wrong choice stays a few calls). The first kernel is the safe one and is not watched: one
+thread slows down a little when another process competes, and a probe then would only slow
+that process down in turn (two processes watching both kernels set off each other's probes).
+Timing a call costs two clock reads, well under a microsecond against the hundreds a batch
+step takes at the sizes where this is used. Since the kernels give the same results, which one
+ran never shows in them.
+
+With it (``parallel="auto"``), the same rows gave: alone, the threads (1.3-2.0× one thread);
+two processes, 0.87-1.05 of the steps of two on one thread.
 """
 
 from __future__ import annotations
@@ -100,7 +101,7 @@ class FasterOf:
         self._times: tuple[list[float], list[float]] = ([], [])
         self._left = 0  # calls of the chosen kernel before the next probe
         self.interval = every
-        self._limit = 0.0  # a chosen kernel's call slower than this [s] is slow
+        self._limit = 0.0  # a call of the chosen second kernel slower than this [s] is slow
         self._slow = 0  # slow calls in a row
         self._restart = False  # the probe under way was started by slow calls
 
@@ -138,7 +139,7 @@ class FasterOf:
             else:
                 self.interval = min(2 * self.interval, BACKOFF * self.every)
             self.chosen = chosen
-            self._limit = self.slowdown * (m1 if chosen else m0)
+            self._limit = self.slowdown * m1
             self._slow = 0
             self._restart = False
             self.probes += 1
