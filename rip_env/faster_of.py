@@ -24,7 +24,7 @@ Timing a call costs two clock reads, well under a microsecond against the hundre
 step takes at the sizes where this is used. Since the kernels give the same results, which one
 ran never shows in them.
 
-With it (``parallel="auto"``), the same rows gave: alone, the threads (1.3-2.0× one thread);
+With it (``parallel="auto"``), the same rows gave: alone, the threads (1.2-2.0× one thread);
 two processes, 0.87-1.05 of the steps of two on one thread.
 """
 
