@@ -13,9 +13,11 @@ u = −F x (the paper's sign convention: Table 2 gives F = [−0.98, −1.5, 35.
 Two ways to get the subspace are offered:
 
 - ``method="eigen"`` (default, the paper's): the n eigenvectors of H with negative real part,
-  computed by a compiled LAPACK call (``_care_eigen``). Eigenvectors of a non-normal matrix can
-  be nearly parallel, so the condition number of U1 is checked; a redesign costs a few tens of
-  microseconds, which is what the self-tuning agent needs.
+  computed by LAPACK's real dgeev called from compiled code (``_lqr_kernel``). A complex pair's
+  eigenvectors v, v̄ enter as Re v, Im v, which span the same real subspace, so U1, U2 and X are
+  real and no complex arithmetic is compiled. Eigenvectors of a non-normal matrix can be nearly
+  parallel, so the condition number of U1 is checked (cond∞, within a factor n of cond₂); a
+  redesign costs a few tens of microseconds, which is what the self-tuning agent needs.
 - ``method="schur"``: the ordered real Schur form of H (``scipy.linalg.schur(sort="lhp")``),
   the numerically sound reference, orthonormal basis of the same subspace.
 
@@ -43,6 +45,7 @@ from typing import Any
 import numba
 import numpy as np
 import scipy.linalg
+from numba.np.linalg import _LAPACK
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -213,102 +216,108 @@ def _eye(n: int) -> NDArray[np.float64]:
 
 
 # ---------------------------------------------------------------------------- both
+_GEEV = _LAPACK().numba_ez_rgeev(numba.float64)
+"""LAPACK's dgeev as numba binds it (scipy's LAPACK, workspace handled by numba's helper): the
+one eigenvalue routine of the compiled designs. Called directly, not through numba's
+``np.linalg.eig`` / ``eigvals`` / ``cond``: their complex overloads, finiteness checks and copies
+took about 3.5 s of a cold start's 8.6 s in the two design kernels (``benchmarks/cold_start.py``)."""
+_D = ord("d")
+_V = ord("V")
+_N = ord("N")
+
+
 @numba.njit(cache=True, nogil=True)
-def _solution_status(status: int, imag: float, x: NDArray[np.float64]) -> int:
-    """The design status after a Riccati solve (``_care_eigen``, ``_dare_eigen``) into ``x``:
-    its own status if not 0, else 3 if the solution was complex (imaginary part > 1e-8), 6 if an
-    entry is not finite, 0 if usable."""
-    if status != 0:
-        return status
-    if not imag <= 1e-8:
-        return 3
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            if not math.isfinite(x[i, j]):
+def _eig(ht: NDArray[np.float64], wr: NDArray[np.float64], wi: NDArray[np.float64],
+         vr: NDArray[np.float64]) -> int:
+    """Eigenvalues wr + i·wi (n,) of the real matrix M whose *transpose* is ``ht`` (n, n, C
+    order: M in LAPACK's column order; overwritten), and M's right eigenvectors in the rows of
+    ``vr`` (n, n), packed as LAPACK packs them: row j is v_j for a real eigenvalue, rows j,
+    j + 1 are Re v, Im v of the pair w_j, w_j+1 = conj(w_j), wi[j] > 0. (The vectors are
+    always computed: a flag would compile a second copy for each literal value, and on the
+    4 × 4 closed loop they cost a microsecond or two.)
+
+    Returns 0, or 6 if M has a non-finite entry (not passed to LAPACK), 7 if dgeev failed (its
+    QR algorithm did not converge)."""
+    n = ht.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if not math.isfinite(ht[i, j]):
                 return 6
-    return 0
+    vl = np.empty((1, 1))
+    info = _GEEV(_D, _N, _V, n, ht.ctypes, n, wr.ctypes, wi.ctypes, vl.ctypes, 1, vr.ctypes, n)
+    # vl is used after the call so that numba keeps it alive through it
+    return 0 if info == 0 and vl.shape[0] == 1 else 7
+
+
+@numba.njit(cache=True, nogil=True)
+def _norm1(m: NDArray[np.float64]) -> float:
+    """The 1-norm (largest column sum of |m_ij|) of a matrix."""
+    out = 0.0
+    for j in range(m.shape[1]):
+        col = 0.0
+        for i in range(m.shape[0]):
+            col += abs(m[i, j])
+        out = max(out, col)
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
 def _stable_subspace_solution(
-    margin: NDArray[np.float64], v: NDArray[np.complex128], n: int, tol: float,
+    margin: NDArray[np.float64], vr: NDArray[np.float64], n: int, tol: float,
     x_out: NDArray[np.float64],
-) -> tuple[int, float, float]:
-    """X = U2 U1⁻¹ from the n stable eigenvectors [U1; U2] (columns of ``v``) of a Hamiltonian
-    or symplectic matrix. ``margin`` (2n,) is each eigenvalue's distance past the stability
-    boundary: Re w for a Hamiltonian, |w| − 1 for a symplectic matrix; stable means margin < 0,
-    and none may lie within ``tol`` of 0. Writes X (symmetrized) into ``x_out``; returns
-    (status, cond(U1), max |Im X| / max |X|), the status codes of ``_care_eigen``.
+) -> tuple[int, float]:
+    """X = U2 U1⁻¹ from a real basis [U1; U2] of the stable invariant subspace of a Hamiltonian
+    or symplectic matrix (2n, 2n), taken from its eigenvectors ``vr`` as ``_eig`` packs them.
+
+    ``margin`` (2n,) is each eigenvalue's distance past the stability boundary: Re w for a
+    Hamiltonian, |w| − 1 for a symplectic matrix; stable means margin < 0, and none may lie
+    within ``tol`` of 0. A conjugate pair has one margin, so its two rows (Re v, Im v) are taken
+    together and the basis is real: X comes out real without a complex solve. Writes X
+    (symmetrized) into ``x_out``; returns (status, cond∞(U1) = ‖U1‖∞‖U1⁻¹‖∞, which is within a
+    factor n of the 2-norm condition number). Status 0 = success, 1 = an eigenvalue within
+    ``tol`` of the boundary / not n stable ones / U1 numerically singular (cond ≥ 1e14: not
+    stabilizable), 2 = U1 ill-conditioned (cond ≥ ``COND_MAX``), 6 = X not finite.
     """
-    u1 = np.empty((n, n), dtype=np.complex128)
-    u2 = np.empty((n, n), dtype=np.complex128)
+    u1t = np.empty((n, n))
+    u2t = np.empty((n, n))
     k = 0
     for j in range(2 * n):
         if abs(margin[j]) <= tol:
-            return 1, math.inf, 0.0
+            return 1, math.inf
         if margin[j] < 0.0:
             if k == n:
-                return 1, math.inf, 0.0
+                return 1, math.inf
             for i in range(n):
-                u1[i, k] = v[i, j]
-                u2[i, k] = v[n + i, j]
+                u1t[k, i] = vr[j, i]
+                u2t[k, i] = vr[j, n + i]
             k += 1
     if k != n:
-        return 1, math.inf, 0.0
-    c = np.linalg.cond(u1)
+        return 1, math.inf
+    regular, u1t_inv = _solve(u1t, _eye(n))
+    if not regular:
+        return 1, math.inf
+    c = _norm1(u1t) * _norm1(u1t_inv)  # cond₁(U1ᵀ) = cond∞(U1)
     if not c < 1e14:
         # numerically singular U1: a stable mode with no state component, which is what an
         # uncontrollable unstable mode of (A, B) produces
-        return 1, c, 0.0
-    if not c < 1e10:
-        return 2, c, 0.0
+        return 1, c
+    if not c < COND_MAX:
+        return 2, c
     # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ
-    regular, xt = _solve(u1.T, u2.T)
+    regular, xt = _solve(u1t, u2t)
     if not regular:
-        return 1, c, 0.0
-    xmax = 0.0
-    imax = 0.0
-    for i in range(n):
-        for j in range(n):
-            val = xt[j, i]
-            xmax = max(xmax, abs(val.real))
-            imax = max(imax, abs(val.imag))
+        return 1, c
+    status = 0
     for i in range(n):
         for j in range(n):
             # symmetrize: the exact solution is symmetric, rounding is not
-            x_out[i, j] = 0.5 * (xt[j, i].real + xt[i, j].real)
-    return 0, c, imax / max(xmax, 1e-300)
+            x_out[i, j] = 0.5 * (xt[j, i] + xt[i, j])
+            if not math.isfinite(x_out[i, j]):
+                status = 6
+    return status, c
 
 
 # ---------------------------------------------------------------------------- continuous
-@numba.njit(cache=True, nogil=True)
-def _care_eigen(
-    a: NDArray[np.float64], g: NDArray[np.float64], q: NDArray[np.float64], x_out: NDArray[np.float64]
-) -> tuple[int, float, float]:
-    """Eigenvector method: X = U2 U1⁻¹ from the stable eigenvectors of the Hamiltonian.
-
-    Writes X into ``x_out`` (n, n). Returns (status, cond(U1), max |Im X| / max |X|) with status
-    0 = success, 1 = eigenvalue on or near the imaginary axis / not n stable eigenvalues /
-    U1 numerically singular (cond ≥ 1e14: not stabilizable), 2 = U1 ill-conditioned
-    (cond ≥ ``COND_MAX``).
-    """
-    n = a.shape[0]
-    h = np.empty((2 * n, 2 * n), dtype=np.complex128)
-    hnorm = 0.0
-    for i in range(n):
-        for j in range(n):
-            h[i, j] = a[i, j]
-            h[i, n + j] = -g[i, j]
-            h[n + i, j] = -q[i, j]
-            h[n + i, n + j] = -a[j, i]
-            hnorm = max(hnorm, abs(a[i, j]), abs(g[i, j]), abs(q[i, j]))
-    w, v = np.linalg.eig(h)
-    margin = np.empty(2 * n)
-    for j in range(2 * n):
-        margin[j] = w[j].real
-    return _stable_subspace_solution(margin, v, n, 1e-9 * max(hnorm, 1e-300), x_out)
-
-
 @numba.njit(cache=True, nogil=True)
 def _lqr_kernel(
     a: NDArray[np.float64], b: NDArray[np.float64], q: NDArray[np.float64], r: NDArray[np.float64],
@@ -317,21 +326,46 @@ def _lqr_kernel(
     """Compiled, verified eigenvector-method LQR (``lqr`` and the self-tuning agent's redesign).
 
     Inputs are assumed validated (shapes, finiteness, R positive definite). Writes F (m, n),
-    X (n, n) and the closed-loop poles (n,). Returns (status, relative residual, cond(U1)) with
-    status 0 = success, 1 = imaginary-axis eigenvalue / not stabilizable, 2 = ill-conditioned
-    U1, 3 = complex X, 4 = residual too large, 5 = closed loop not stable, 6 = non-finite result
-    (residual ∞ where it was not computed, cond(U1) ∞ where it was not).
+    X (n, n) and the closed-loop poles (n,). Returns (status, relative residual, cond∞(U1))
+    with status 0 = success, 1 = imaginary-axis eigenvalue / not stabilizable, 2 =
+    ill-conditioned U1, 4 = residual too large, 5 = closed loop not stable, 6 = non-finite
+    result, 7 = the eigenvalue routine failed (residual ∞ where it was not computed, cond(U1) ∞
+    where it was not). Status 3 (a complex X) is no longer produced: X is solved on a real basis.
     """
     n = a.shape[0]
-    regular, rbt = _solve(r, np.ascontiguousarray(b.T))
+    m = b.shape[1]
+    bt = np.empty((m, n))
+    for i in range(n):
+        for j in range(m):
+            bt[j, i] = b[i, j]
+    regular, rbt = _solve(r, bt)
     if not regular:
         return 6, math.inf, math.inf
     g = _mm(b, rbt)
-    status, cond, imag = _care_eigen(a, g, q, x_out)
-    status = _solution_status(status, imag, x_out)
+    # the eigenvector method: X = U2 U1⁻¹ from the stable eigenvectors of the Hamiltonian
+    ht = np.empty((2 * n, 2 * n))  # Hᵀ, that is H in LAPACK's column order
+    hnorm = 0.0
+    for i in range(n):
+        for j in range(n):
+            ht[j, i] = a[i, j]
+            ht[n + j, i] = -g[i, j]
+            ht[j, n + i] = -q[i, j]
+            ht[n + j, n + i] = -a[j, i]
+            hnorm = max(hnorm, abs(a[i, j]), abs(g[i, j]), abs(q[i, j]))
+    wr = np.empty(2 * n)
+    wi = np.empty(2 * n)
+    vr = np.empty((2 * n, 2 * n))
+    status = _eig(ht, wr, wi, vr)
+    if status != 0:
+        return status, math.inf, math.inf
+    status, cond = _stable_subspace_solution(wr, vr, n, IMAG_AXIS_TOL * max(hnorm, 1e-300), x_out)
     if status != 0:
         return status, math.inf, cond
-    atx = _mm(np.ascontiguousarray(a.T), x_out)
+    at = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            at[j, i] = a[i, j]
+    atx = _mm(at, x_out)
     xa = _mm(x_out, a)
     xgx = _mm(_mm(x_out, g), x_out)
     num = 0.0
@@ -347,17 +381,21 @@ def _lqr_kernel(
         return 4, rel, cond
     f = _mm(rbt, x_out)
     bf = _mm(b, f)
-    acl = np.empty((n, n), dtype=np.complex128)
+    aclt = np.empty((n, n))  # (A − BF)ᵀ
     for i in range(n):
         for j in range(n):
-            acl[i, j] = a[i, j] - bf[i, j]
-    for i in range(f.shape[0]):
+            aclt[j, i] = a[i, j] - bf[i, j]
+    for i in range(m):
         for j in range(n):
             f_out[i, j] = f[i, j]
-    e = np.linalg.eigvals(acl)
+    wr = np.empty(n)
+    wi = np.empty(n)
+    status = _eig(aclt, wr, wi, np.empty((n, n)))
+    if status != 0:
+        return status, rel, cond
     for i in range(n):
-        poles_out[i] = e[i]
-        if not e[i].real < 0.0:
+        poles_out[i] = complex(wr[i], wi[i])
+        if not wr[i] < 0.0:
             return 5, rel, cond
     return 0, rel, cond
 
@@ -365,10 +403,10 @@ def _lqr_kernel(
 _KERNEL_MESSAGES = {
     1: (NotStabilizableError, "Hamiltonian: expected no eigenvalues on the imaginary axis and n stable ones"),
     2: (IllConditionedError, f"stable eigenvectors: expected cond(U1) < {COND_MAX:g}"),
-    3: (IllConditionedError, "Riccati solution: expected a real X, found a complex one"),
     4: (IllConditionedError, f"Riccati residual: expected <= {RESIDUAL_TOL:g} (relative)"),
     5: (NotStabilizableError, "closed loop A - BF: expected all eigenvalues in Re < 0"),
     6: (IllConditionedError, "Riccati solution: expected finite entries"),
+    7: (IllConditionedError, "eigenvalues: LAPACK's dgeev did not converge"),
 }
 
 
@@ -618,7 +656,7 @@ def sampled_weights(
 @numba.njit(cache=True, nogil=True)
 def _dare_eigen(
     a: NDArray[np.float64], g: NDArray[np.float64], q: NDArray[np.float64], x_out: NDArray[np.float64]
-) -> tuple[int, float, float]:
+) -> tuple[int, float]:
     """Eigenvector method for the discrete Riccati equation (Laub, 1979).
 
     X = AᵀXA − AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q with G = B R⁻¹ Bᵀ. The symplectic matrix
@@ -628,29 +666,38 @@ def _dare_eigen(
 
     has its eigenvalues in pairs (z, 1/z); if [U1; U2] are the n eigenvectors with |z| < 1,
     X = U2 U1⁻¹. A must be invertible (a sampled A = e^{A T} always is). Writes X into
-    ``x_out``; returns (status, cond(U1), max |Im X| / max |X|) with the status codes of
-    ``_care_eigen`` (1 also for a singular A, or an eigenvalue within 1e-9 of the unit circle).
+    ``x_out``; returns (status, cond∞(U1)) with the status codes of
+    ``_stable_subspace_solution`` (1 also for a singular A, or an eigenvalue within 1e-9 of the
+    unit circle), and 7 if the eigenvalue routine failed.
     """
     n = a.shape[0]
     regular, ai = _solve(a, _eye(n))
     if not regular:
-        return 1, math.inf, 0.0
-    ait = np.ascontiguousarray(ai.T)
+        return 1, math.inf
+    ait = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            ait[i, j] = ai[j, i]
     gait = _mm(g, ait)
     gaitq = _mm(gait, q)
     aitq = _mm(ait, q)
-    z = np.empty((2 * n, 2 * n), dtype=np.complex128)
+    zt = np.empty((2 * n, 2 * n))  # Zᵀ, that is Z in LAPACK's column order
     for i in range(n):
         for j in range(n):
-            z[i, j] = a[i, j] + gaitq[i, j]
-            z[i, n + j] = -gait[i, j]
-            z[n + i, j] = -aitq[i, j]
-            z[n + i, n + j] = ait[i, j]
-    w, v = np.linalg.eig(z)
+            zt[j, i] = a[i, j] + gaitq[i, j]
+            zt[n + j, i] = -gait[i, j]
+            zt[j, n + i] = -aitq[i, j]
+            zt[n + j, n + i] = ait[i, j]
+    wr = np.empty(2 * n)
+    wi = np.empty(2 * n)
+    vr = np.empty((2 * n, 2 * n))
+    status = _eig(zt, wr, wi, vr)
+    if status != 0:
+        return status, math.inf
     margin = np.empty(2 * n)
     for j in range(2 * n):
-        margin[j] = abs(w[j]) - 1.0
-    return _stable_subspace_solution(margin, v, n, 1e-9, x_out)
+        margin[j] = math.hypot(wr[j], wi[j]) - 1.0
+    return _stable_subspace_solution(margin, vr, n, 1e-9, x_out)
 
 
 def dare(
@@ -684,7 +731,7 @@ def _dare_checked(
     g = b @ np.linalg.solve(rm, b.T)
     if method == "eigen":
         x = np.empty((n, n))
-        status, cond, imag = _dare_eigen(a2, g, q2, x)
+        status, cond = _dare_eigen(a2, g, q2, x)
         if status == 1:
             raise NotStabilizableError(
                 "symplectic matrix: expected an invertible A, no eigenvalues on the unit circle, "
@@ -692,8 +739,7 @@ def _dare_checked(
             )
         if status == 2:
             raise IllConditionedError(f"stable eigenvectors: expected cond(U1) < {COND_MAX:g}, found {cond:.3g}")
-        if imag > 1e-8:
-            raise IllConditionedError(f"Riccati solution: expected a real X, found relative imaginary part {imag:.3g}")
+        raise_for_status(status)
         return _verify_discrete(a, b, qm, rm, nc, x)
     eye = np.eye(n)
     zero = np.zeros((n, n))

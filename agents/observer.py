@@ -66,9 +66,9 @@ from agents.lqr import (
     IllConditionedError,
     NotStabilizableError,
     _dare_eigen,
+    _eig,
     _eye,
     _mm,
-    _solution_status,
     zoh_kernel,
 )
 from agents.state_estimator import E_DEV2, estimator_step
@@ -157,11 +157,12 @@ def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
         Writes the design array ``od`` (module docstring), the prior covariance P (4, 4) [rad²,
         rad²/s, ...] and the poles of the estimation error x̂_k+1|k − x_k+1, eig(Ad − Ad M C).
         Returns (status, relative Riccati residual): status 0 = success, 1 = not detectable /
-        eigenvalue on the unit circle, 2 = ill-conditioned eigenvectors, 3 = complex P,
-        4 = residual too large, 5 = error dynamics not stable, 6 = non-finite result.
+        eigenvalue on the unit circle, 2 = ill-conditioned eigenvectors, 4 = residual too large,
+        5 = error dynamics not stable, 6 = non-finite result, 7 = the eigenvalue routine failed
+        (3, a complex P, is no longer produced: P is solved on a real basis).
         """
         stamp  # noqa: B018  (part of numba's cache key)
-        n = 4
+        n = a.shape[0]  # 4; from the array: a literal 4 would compile _eye once more
         # ZOH of [B, e2, e4]: the input and the two acceleration disturbances in one exponential
         bw = np.zeros((n, 3))
         for i in range(n):
@@ -184,10 +185,12 @@ def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
         g = np.zeros((n, n))
         g[0, 0] = 1.0 / vs0
         g[2, 2] = 1.0 / vs1
-        adt = np.ascontiguousarray(ad.T)
+        adt = np.empty((n, n))
+        for i in range(n):
+            for j in range(n):
+                adt[j, i] = ad[i, j]
         p = np.empty((n, n))
-        status, cond, imag = _dare_eigen(adt, g, w, p)
-        status = _solution_status(status, imag, p)
+        status, _ = _dare_eigen(adt, g, w, p)
         if status != 0:
             return status, math.inf
         # innovation covariance S = C P Cᵀ + V (2 × 2) and M = P Cᵀ S⁻¹
@@ -223,10 +226,19 @@ def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
         for i in range(n):
             imc[i, 0] -= m[i, 0]
             imc[i, 2] -= m[i, 1]
-        e = np.linalg.eigvals(_mm(ad, imc).astype(np.complex128))
+        err = _mm(ad, imc)
+        errt = np.empty((n, n))
         for i in range(n):
-            poles_out[i] = e[i]
-            if not abs(e[i]) < 1.0:
+            for j in range(n):
+                errt[j, i] = err[i, j]
+        wr = np.empty(n)
+        wi = np.empty(n)
+        status = _eig(errt, wr, wi, np.empty((n, n)))
+        if status != 0:
+            return status, rel
+        for i in range(n):
+            poles_out[i] = complex(wr[i], wi[i])
+            if not math.hypot(wr[i], wi[i]) < 1.0:
                 return 5, rel
         for i in range(n):
             for j in range(n):
@@ -246,10 +258,10 @@ _kalman_kernel = _design_kernels(source_stamp(lqr))
 _STATUS = {
     1: (NotStabilizableError, "filter Riccati: expected (Ad, C) detectable and no eigenvalue on the unit circle"),
     2: (IllConditionedError, "filter Riccati: expected well-conditioned stable eigenvectors"),
-    3: (IllConditionedError, "filter Riccati: expected a real P, found a complex one"),
     4: (IllConditionedError, "filter Riccati: expected a relative residual <= 1e-08"),
     5: (NotStabilizableError, "estimation error Ad(I − MC): expected all |eigenvalues| < 1"),
     6: (IllConditionedError, "filter Riccati: expected a finite P and a regular innovation covariance"),
+    7: (IllConditionedError, "filter Riccati: LAPACK's dgeev did not converge"),
 }
 
 

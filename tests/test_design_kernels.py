@@ -1,5 +1,5 @@
-"""The compiled design kernels' small dense algebra (``agents.lqr._mm``, ``_solve``, ``_eye``)
-against numpy, and what a cold start of the self-tuning agent compiles (issue 15: compile
+"""The compiled design kernels' small dense algebra (``agents.lqr._mm``, ``_solve``, ``_eye``,
+and ``_eig``, the direct LAPACK dgeev call) against numpy, and what a cold start of the self-tuning agent compiles (issue 15: compile
 less; issue 11: nothing may compile at the first redesign of a running loop)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.lqr import _eye, _mm, _solve
+from agents.lqr import _eig, _eye, _mm, _solve
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,6 +56,40 @@ def test_solve_reports_a_singular_matrix() -> None:
     assert not _solve(np.zeros((3, 3)), np.ones((3, 1)))[0]
 
 
+@pytest.mark.parametrize("n", [1, 2, 4, 8])
+def test_eig_is_lapacks_real_eigendecomposition(n: int) -> None:
+    # random real matrices have complex pairs: the rows of vr are packed as LAPACK packs them
+    # (Re v, Im v for a pair), and M v = λ v holds for the unpacked complex vectors
+    rng = np.random.default_rng(n)
+    for _ in range(5):
+        m = rng.standard_normal((n, n)) * 3.0
+        ht = np.ascontiguousarray(m.T)
+        wr, wi, vr = np.empty(n), np.empty(n), np.empty((n, n))
+        assert _eig(ht, wr, wi, vr) == 0
+        w = wr + 1j * wi
+        ref = np.linalg.eigvals(m)
+        np.testing.assert_allclose(np.sort_complex(w), np.sort_complex(ref), rtol=1e-10, atol=1e-12)
+        j = 0
+        while j < n:
+            if wi[j] == 0.0:
+                v = vr[j].astype(complex)
+                step = 1
+            else:
+                assert wi[j] > 0.0 and wi[j + 1] == -wi[j] and wr[j + 1] == wr[j]
+                v = vr[j] + 1j * vr[j + 1]
+                step = 2
+            np.testing.assert_allclose(m @ v, w[j] * v, rtol=1e-9, atol=1e-10 * np.abs(m).max())
+            j += step
+
+
+def test_eig_refuses_a_non_finite_matrix() -> None:
+    m = np.eye(3)
+    m[1, 2] = np.nan
+    assert _eig(m, np.empty(3), np.empty(3), np.empty((3, 3))) == 6
+    m[1, 2] = np.inf
+    assert _eig(m, np.empty(3), np.empty(3), np.empty((3, 3))) == 6
+
+
 def test_eye() -> None:
     np.testing.assert_array_equal(_eye(5), np.eye(5))
 
@@ -95,6 +129,9 @@ def test_a_cold_agent_compiles_its_redesign_kernels_up_front_and_no_numba_linalg
     assert fig["lqr_loaded"] >= 1 and fig["kalman_loaded"] >= 1
     assert fig["redesign"] == [], fig["redesign"]
     # numba's np.linalg.solve, BLAS-backed @ and array expressions (with their shape-error
-    # message formatting) took most of the cold start; the design kernels use agents.lqr's loops
-    heavy = [n for n in fig["built"] if n.startswith(("solve_impl", "dot_2", "ol_raise_with_shape_context"))]
+    # message formatting) took most of the cold start; the design kernels use agents.lqr's loops,
+    # and LAPACK's dgeev directly instead of numba's complex eig / eigvals / cond (SVD)
+    heavy = [n for n in fig["built"] if n.startswith((
+        "solve_impl", "dot_2", "ol_raise_with_shape_context", "eig_impl", "eigvals_impl", "cond_impl",
+        "_compute_singular_values_impl"))]
     assert heavy == [], heavy

@@ -5,6 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
+import scipy.linalg
 
 from agents.lqr import (
     DesignInputError,
@@ -14,6 +15,7 @@ from agents.lqr import (
     care,
     dlqr,
     lqr,
+    raise_for_status,
     riccati_residual,
     sampled_lqr,
     zoh,
@@ -108,9 +110,15 @@ def test_kernel_matches_reference() -> None:
         f = np.zeros((1, 4))
         x = np.zeros((4, 4))
         poles = np.zeros(4, dtype=complex)
-        status, res, _ = _lqr_kernel(a, b, q, r, f, x, poles)
-        assert status == 0 and res < 1e-10
+        status, res, cond = _lqr_kernel(a, b, q, r, f, x, poles)
+        assert status == 0 and res < 1e-10 and 1.0 <= cond < 1e10
         np.testing.assert_allclose(f, lqr(a, b, q, r, method="schur")[0], rtol=1e-8)
+        # X on the real basis of the stable subspace: real by construction, symmetric, scipy's
+        ref = scipy.linalg.solve_continuous_are(a, b, q, r)
+        np.testing.assert_allclose(x, ref, rtol=1e-8, atol=1e-10 * np.abs(ref).max())
+        np.testing.assert_array_equal(x, x.T)
+        np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(a - b @ f)),
+                                   rtol=1e-10, atol=1e-12)
 
 
 def test_not_stabilizable() -> None:
@@ -139,6 +147,19 @@ def test_ill_conditioned_raises() -> None:
     b = np.array([[1e-13], [1.0]])
     with pytest.raises((IllConditionedError, NotStabilizableError)):
         lqr(a, b, np.eye(2), np.eye(1))
+    # the kernel's status follows cond∞(U1) as the unstable mode's input weight e shrinks:
+    # usable, ill-conditioned (≥ COND_MAX = 1e10), numerically singular (≥ 1e14)
+    statuses = {}
+    for e in (1e-2, 1e-5, 1e-8):
+        f, x, poles = np.zeros((1, 2)), np.zeros((2, 2)), np.zeros(2, dtype=complex)
+        status, _, cond = _lqr_kernel(a, np.array([[e], [1.0]]), np.eye(2), np.eye(1), f, x, poles)
+        statuses[e] = status
+        assert (cond < 1e10) == (status == 0)
+    assert statuses == {1e-2: 0, 1e-5: 2, 1e-8: 1}
+    with pytest.raises(IllConditionedError, match="cond"):
+        lqr(a, np.array([[1e-5], [1.0]]), np.eye(2), np.eye(1))
+    with pytest.raises(IllConditionedError, match="dgeev"):
+        raise_for_status(7)
 
 
 @pytest.mark.parametrize(
