@@ -45,6 +45,8 @@ from typing import Any
 import numba
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
+from numba.extending import overload
 from numba.np.linalg import _LAPACK
 from numpy.typing import ArrayLike, NDArray
 
@@ -224,29 +226,56 @@ took about 3.5 s of a cold start's 8.6 s in the two design kernels (``benchmarks
 _D = ord("d")
 _V = ord("V")
 _N = ord("N")
+_LWORK: dict[int, int] = {}
+"""dgeev's optimal workspace by order n, for ``_eig``'s Python path."""
 
 
-@numba.njit(cache=True, nogil=True)
 def _eig(ht: NDArray[np.float64], wr: NDArray[np.float64], wi: NDArray[np.float64],
          vr: NDArray[np.float64]) -> int:
     """Eigenvalues wr + i·wi (n,) of the real matrix M whose *transpose* is ``ht`` (n, n, C
-    order: M in LAPACK's column order; overwritten), and M's right eigenvectors in the rows of
-    ``vr`` (n, n), packed as LAPACK packs them: row j is v_j for a real eigenvalue, rows j,
-    j + 1 are Re v, Im v of the pair w_j, w_j+1 = conj(w_j), wi[j] > 0. (The vectors are
-    always computed: a flag would compile a second copy for each literal value, and on the
-    4 × 4 closed loop they cost a microsecond or two.)
+    order: M in LAPACK's column order; overwritten in compiled code), and M's right
+    eigenvectors in the rows of ``vr`` (n, n), packed as LAPACK packs them: row j is v_j for a
+    real eigenvalue, rows j, j + 1 are Re v, Im v of the pair w_j, w_j+1 = conj(w_j), wi[j] > 0.
+    (The vectors are always computed: a flag would compile a second copy for each literal
+    value, and on the 4 × 4 closed loop they cost a microsecond or two.)
 
     Returns 0, or 6 if M has a non-finite entry (not passed to LAPACK), 7 if dgeev failed (its
-    QR algorithm did not converge)."""
+    QR algorithm did not converge). In compiled code the overload below calls dgeev directly;
+    from Python (a kernel's ``py_func``, ``NUMBA_DISABLE_JIT=1``) this body calls the same
+    LAPACK routine through scipy (tests/test_design_kernels.py: the same bits).
+    """
+    if not np.all(np.isfinite(ht)):
+        return 6
     n = ht.shape[0]
-    for i in range(n):
-        for j in range(n):
-            if not math.isfinite(ht[i, j]):
-                return 6
-    vl = np.empty((1, 1))
-    info = _GEEV(_D, _N, _V, n, ht.ctypes, n, wr.ctypes, wi.ctypes, vl.ctypes, 1, vr.ctypes, n)
-    # vl is used after the call so that numba keeps it alive through it
-    return 0 if info == 0 and vl.shape[0] == 1 else 7
+    lwork = _LWORK.get(n)
+    if lwork is None:
+        # the optimal workspace, which numba's helper also asks dgeev for: with scipy's default
+        # (4n) the eigenvectors differ in the last bits
+        lwork = _LWORK[n] = int(scipy.linalg.lapack.dgeev_lwork(n, compute_vl=0, compute_vr=1)[0])
+    w_r, w_i, _, v, info = scipy.linalg.lapack.dgeev(ht.T, compute_vl=0, compute_vr=1, lwork=lwork)
+    if info != 0:
+        return 7
+    wr[:] = w_r
+    wi[:] = w_i
+    vr[:] = v.T
+    return 0
+
+
+@overload(_eig)
+def _eig_overload(ht, wr, wi, vr):  # type: ignore[no-untyped-def]
+    # (numba compares the argument lists of these two functions)
+    def impl(ht, wr, wi, vr):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+        n = ht.shape[0]
+        for i in range(n):
+            for j in range(n):
+                if not math.isfinite(ht[i, j]):
+                    return 6
+        vl = np.empty((1, 1))
+        info = _GEEV(_D, _N, _V, n, ht.ctypes, n, wr.ctypes, wi.ctypes, vl.ctypes, 1, vr.ctypes, n)
+        # vl is used after the call so that numba keeps it alive through it
+        return 0 if info == 0 and vl.shape[0] == 1 else 7
+
+    return impl
 
 
 @numba.njit(cache=True, nogil=True)

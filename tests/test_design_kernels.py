@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numba
 import numpy as np
 import pytest
 
@@ -56,8 +57,19 @@ def test_solve_reports_a_singular_matrix() -> None:
     assert not _solve(np.zeros((3, 3)), np.ones((3, 1)))[0]
 
 
+@numba.njit(cache=False)
+def _compiled_eig(ht: np.ndarray, wr: np.ndarray, wi: np.ndarray, vr: np.ndarray) -> int:
+    return _eig(ht, wr, wi, vr)
+
+
+EIGS = {"compiled": _compiled_eig, "python": _eig}
+"""``_eig`` as the kernels call it (the overload's direct dgeev call) and as a kernel's
+``py_func`` or ``NUMBA_DISABLE_JIT=1`` calls it (scipy's dgeev)."""
+
+
+@pytest.mark.parametrize("path", list(EIGS))
 @pytest.mark.parametrize("n", [1, 2, 4, 8])
-def test_eig_is_lapacks_real_eigendecomposition(n: int) -> None:
+def test_eig_is_lapacks_real_eigendecomposition(n: int, path: str) -> None:
     # random real matrices have complex pairs: the rows of vr are packed as LAPACK packs them
     # (Re v, Im v for a pair), and M v = λ v holds for the unpacked complex vectors
     rng = np.random.default_rng(n)
@@ -65,7 +77,7 @@ def test_eig_is_lapacks_real_eigendecomposition(n: int) -> None:
         m = rng.standard_normal((n, n)) * 3.0
         ht = np.ascontiguousarray(m.T)
         wr, wi, vr = np.empty(n), np.empty(n), np.empty((n, n))
-        assert _eig(ht, wr, wi, vr) == 0
+        assert EIGS[path](ht, wr, wi, vr) == 0
         w = wr + 1j * wi
         ref = np.linalg.eigvals(m)
         np.testing.assert_allclose(np.sort_complex(w), np.sort_complex(ref), rtol=1e-10, atol=1e-12)
@@ -82,12 +94,67 @@ def test_eig_is_lapacks_real_eigendecomposition(n: int) -> None:
             j += step
 
 
-def test_eig_refuses_a_non_finite_matrix() -> None:
+def test_eig_paths_give_the_same_bits() -> None:
+    # the compiled call and the Python one run the same LAPACK routine with the same (optimal)
+    # workspace: with scipy's default workspace the eigenvectors differed in the last bits
+    rng = np.random.default_rng(11)
+    for n in (2, 4, 8):
+        m = rng.standard_normal((n, n))
+        outs = []
+        for f in EIGS.values():
+            wr, wi, vr = np.empty(n), np.empty(n), np.empty((n, n))
+            assert f(np.ascontiguousarray(m.T), wr, wi, vr) == 0
+            outs.append((wr, wi, vr))
+        for x, y in zip(*outs):
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("path", list(EIGS))
+def test_eig_refuses_a_non_finite_matrix(path: str) -> None:
     m = np.eye(3)
     m[1, 2] = np.nan
-    assert _eig(m, np.empty(3), np.empty(3), np.empty((3, 3))) == 6
+    assert EIGS[path](m.copy(), np.empty(3), np.empty(3), np.empty((3, 3))) == 6
     m[1, 2] = np.inf
-    assert _eig(m, np.empty(3), np.empty(3), np.empty((3, 3))) == 6
+    assert EIGS[path](m.copy(), np.empty(3), np.empty(3), np.empty((3, 3))) == 6
+
+
+_DESIGNS = """
+import json, sys, numpy as np
+from agents.fixed_lqr import Q_PAPER, R_PAPER
+from agents.lqr import _lqr_kernel
+from agents.observer import N_OD, ObserverConfig, _kalman_kernel
+from agents.self_tuning import SelfTuningLQR
+from rip_env.linear import linear_matrices
+from rip_env.params import TABLE1_SIGMA
+rng = np.random.default_rng(0)
+v1, v2 = ObserverConfig().measurement_variances()
+out = []
+for _ in range(10):
+    a, b = linear_matrices(np.asarray(TABLE1_SIGMA) * rng.uniform(0.6, 1.4, 6), 0.435, 9.81)
+    f, x, p = np.zeros((1, 4)), np.zeros((4, 4)), np.zeros(4, dtype=complex)
+    status, rel, cond = _lqr_kernel(a, b, Q_PAPER, R_PAPER, f, x, p)
+    od, po, pp = np.zeros(N_OD), np.zeros((4, 4)), np.zeros(4, dtype=complex)
+    status2, rel2 = _kalman_kernel(a, b, 1e-3, 0.3, 0.5, v1, v2, od, po, pp)
+    out.append([status, rel, cond, status2, rel2, *f.ravel(), *x.ravel(), *od, *po.ravel(),
+                *p.real, *p.imag, *pp.real, *pp.imag])
+out.append(SelfTuningLQR().gain.tolist())
+print(json.dumps([[float(v).hex() for v in row] for row in out]))
+"""
+
+
+def test_design_kernels_give_the_same_bits_with_the_jit_off(tmp_path: Path) -> None:
+    # the gain and observer designs (and an agent built on them) are the same, bit for bit,
+    # compiled and run as Python (NUMBA_DISABLE_JIT=1)
+    figures = []
+    for disable in ("0", "1"):
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT),
+               "NUMBA_DISABLE_JIT": disable}
+        out = subprocess.run([sys.executable, "-c", _DESIGNS], cwd=ROOT, env=env, capture_output=True,
+                             text=True, timeout=600)
+        assert out.returncode == 0, out.stderr[-3000:]
+        figures.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    assert figures[0] == figures[1]
+    assert all(row[0] == row[3] == (0.0).hex() for row in figures[0][:-1])  # every design succeeded
 
 
 def test_eye() -> None:
