@@ -230,29 +230,29 @@ _LWORK: dict[int, int] = {}
 """dgeev's optimal workspace by order n, for ``_eig``'s Python path."""
 
 
-def _eig(ht: NDArray[np.float64], wr: NDArray[np.float64], wi: NDArray[np.float64],
+def _eig(m: NDArray[np.float64], wr: NDArray[np.float64], wi: NDArray[np.float64],
          vr: NDArray[np.float64]) -> int:
-    """Eigenvalues wr + i·wi (n,) of the real matrix M whose *transpose* is ``ht`` (n, n, C
-    order: M in LAPACK's column order; overwritten in compiled code), and M's right
-    eigenvectors in the rows of ``vr`` (n, n), packed as LAPACK packs them: row j is v_j for a
-    real eigenvalue, rows j, j + 1 are Re v, Im v of the pair w_j, w_j+1 = conj(w_j), wi[j] > 0.
+    """Eigenvalues wr + i·wi (n,) of the real matrix ``m`` (n, n), and its right eigenvectors
+    in the rows of ``vr`` (n, n), packed as LAPACK packs them: row j is v_j for a real
+    eigenvalue, rows j, j + 1 are Re v, Im v of the pair w_j, w_j+1 = conj(w_j), wi[j] > 0.
     (The vectors are always computed: a flag would compile a second copy for each literal
     value, and on the 4 × 4 closed loop they cost a microsecond or two.)
 
-    Returns 0, or 6 if M has a non-finite entry (not passed to LAPACK), 7 if dgeev failed (its
-    QR algorithm did not converge). In compiled code the overload below calls dgeev directly;
-    from Python (a kernel's ``py_func``, ``NUMBA_DISABLE_JIT=1``) this body calls the same
-    LAPACK routine through scipy (tests/test_design_kernels.py: the same bits).
+    Returns 0, or 6 if ``m`` has a non-finite entry (not passed to LAPACK), 7 if dgeev failed
+    (its QR algorithm did not converge). In compiled code the overload below calls dgeev
+    directly on a column-order copy; from Python (a kernel's ``py_func``,
+    ``NUMBA_DISABLE_JIT=1``) this body calls the same LAPACK routine through scipy
+    (tests/test_design_kernels.py: the same bits).
     """
-    if not np.all(np.isfinite(ht)):
+    if not np.all(np.isfinite(m)):
         return 6
-    n = ht.shape[0]
+    n = m.shape[0]
     lwork = _LWORK.get(n)
     if lwork is None:
         # the optimal workspace, which numba's helper also asks dgeev for: with scipy's default
         # (4n) the eigenvectors differ in the last bits
         lwork = _LWORK[n] = int(scipy.linalg.lapack.dgeev_lwork(n, compute_vl=0, compute_vr=1)[0])
-    w_r, w_i, _, v, info = scipy.linalg.lapack.dgeev(ht.T, compute_vl=0, compute_vr=1, lwork=lwork)
+    w_r, w_i, _, v, info = scipy.linalg.lapack.dgeev(m, compute_vl=0, compute_vr=1, lwork=lwork)
     if info != 0:
         return 7
     wr[:] = w_r
@@ -262,18 +262,20 @@ def _eig(ht: NDArray[np.float64], wr: NDArray[np.float64], wi: NDArray[np.float6
 
 
 @overload(_eig)
-def _eig_overload(ht, wr, wi, vr):  # type: ignore[no-untyped-def]
+def _eig_overload(m, wr, wi, vr):  # type: ignore[no-untyped-def]
     # (numba compares the argument lists of these two functions)
-    def impl(ht, wr, wi, vr):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-        n = ht.shape[0]
+    def impl(m, wr, wi, vr):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+        n = m.shape[0]
+        mt = np.empty((n, n))  # mᵀ in C order: m in LAPACK's column order (overwritten by dgeev)
         for i in range(n):
             for j in range(n):
-                if not math.isfinite(ht[i, j]):
+                if not math.isfinite(m[i, j]):
                     return 6
+                mt[j, i] = m[i, j]
         vl = np.empty((1, 1))
-        info = _GEEV(_D, _N, _V, n, ht.ctypes, n, wr.ctypes, wi.ctypes, vl.ctypes, 1, vr.ctypes, n)
-        # vl is used after the call so that numba keeps it alive through it
-        return 0 if info == 0 and vl.shape[0] == 1 else 7
+        info = _GEEV(_D, _N, _V, n, mt.ctypes, n, wr.ctypes, wi.ctypes, vl.ctypes, 1, vr.ctypes, n)
+        # the work arrays are used after the call so that numba keeps them alive through it
+        return 0 if info == 0 and vl.shape[0] == 1 and mt.shape[0] == n else 7
 
     return impl
 
@@ -372,19 +374,19 @@ def _lqr_kernel(
         return 6, math.inf, math.inf
     g = _mm(b, rbt)
     # the eigenvector method: X = U2 U1⁻¹ from the stable eigenvectors of the Hamiltonian
-    ht = np.empty((2 * n, 2 * n))  # Hᵀ, that is H in LAPACK's column order
+    h = np.empty((2 * n, 2 * n))
     hnorm = 0.0
     for i in range(n):
         for j in range(n):
-            ht[j, i] = a[i, j]
-            ht[n + j, i] = -g[i, j]
-            ht[j, n + i] = -q[i, j]
-            ht[n + j, n + i] = -a[j, i]
+            h[i, j] = a[i, j]
+            h[i, n + j] = -g[i, j]
+            h[n + i, j] = -q[i, j]
+            h[n + i, n + j] = -a[j, i]
             hnorm = max(hnorm, abs(a[i, j]), abs(g[i, j]), abs(q[i, j]))
     wr = np.empty(2 * n)
     wi = np.empty(2 * n)
     vr = np.empty((2 * n, 2 * n))
-    status = _eig(ht, wr, wi, vr)
+    status = _eig(h, wr, wi, vr)
     if status != 0:
         return status, math.inf, math.inf
     status, cond = _stable_subspace_solution(wr, vr, n, IMAG_AXIS_TOL * max(hnorm, 1e-300), x_out)
@@ -410,16 +412,16 @@ def _lqr_kernel(
         return 4, rel, cond
     f = _mm(rbt, x_out)
     bf = _mm(b, f)
-    aclt = np.empty((n, n))  # (A − BF)ᵀ
+    acl = np.empty((n, n))
     for i in range(n):
         for j in range(n):
-            aclt[j, i] = a[i, j] - bf[i, j]
+            acl[i, j] = a[i, j] - bf[i, j]
     for i in range(m):
         for j in range(n):
             f_out[i, j] = f[i, j]
     wr = np.empty(n)
     wi = np.empty(n)
-    status = _eig(aclt, wr, wi, np.empty((n, n)))
+    status = _eig(acl, wr, wi, np.empty((n, n)))
     if status != 0:
         return status, rel, cond
     for i in range(n):
@@ -710,17 +712,17 @@ def _dare_eigen(
     gait = _mm(g, ait)
     gaitq = _mm(gait, q)
     aitq = _mm(ait, q)
-    zt = np.empty((2 * n, 2 * n))  # Zᵀ, that is Z in LAPACK's column order
+    z = np.empty((2 * n, 2 * n))
     for i in range(n):
         for j in range(n):
-            zt[j, i] = a[i, j] + gaitq[i, j]
-            zt[n + j, i] = -gait[i, j]
-            zt[j, n + i] = -aitq[i, j]
-            zt[n + j, n + i] = ait[i, j]
+            z[i, j] = a[i, j] + gaitq[i, j]
+            z[i, n + j] = -gait[i, j]
+            z[n + i, j] = -aitq[i, j]
+            z[n + i, n + j] = ait[i, j]
     wr = np.empty(2 * n)
     wi = np.empty(2 * n)
     vr = np.empty((2 * n, 2 * n))
-    status = _eig(zt, wr, wi, vr)
+    status = _eig(z, wr, wi, vr)
     if status != 0:
         return status, math.inf
     margin = np.empty(2 * n)

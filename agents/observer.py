@@ -226,14 +226,9 @@ def _design_kernels(stamp: str):  # type: ignore[no-untyped-def]
         for i in range(n):
             imc[i, 0] -= m[i, 0]
             imc[i, 2] -= m[i, 1]
-        err = _mm(ad, imc)
-        errt = np.empty((n, n))
-        for i in range(n):
-            for j in range(n):
-                errt[j, i] = err[i, j]
         wr = np.empty(n)
         wi = np.empty(n)
-        status = _eig(errt, wr, wi, np.empty((n, n)))
+        status = _eig(_mm(ad, imc), wr, wi, np.empty((n, n)))
         if status != 0:
             return status, rel
         for i in range(n):

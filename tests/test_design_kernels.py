@@ -58,8 +58,8 @@ def test_solve_reports_a_singular_matrix() -> None:
 
 
 @numba.njit(cache=False)
-def _compiled_eig(ht: np.ndarray, wr: np.ndarray, wi: np.ndarray, vr: np.ndarray) -> int:
-    return _eig(ht, wr, wi, vr)
+def _compiled_eig(m: np.ndarray, wr: np.ndarray, wi: np.ndarray, vr: np.ndarray) -> int:
+    return _eig(m, wr, wi, vr)
 
 
 EIGS = {"compiled": _compiled_eig, "python": _eig}
@@ -75,9 +75,10 @@ def test_eig_is_lapacks_real_eigendecomposition(n: int, path: str) -> None:
     rng = np.random.default_rng(n)
     for _ in range(5):
         m = rng.standard_normal((n, n)) * 3.0
-        ht = np.ascontiguousarray(m.T)
+        given = m.copy()
         wr, wi, vr = np.empty(n), np.empty(n), np.empty((n, n))
-        assert EIGS[path](ht, wr, wi, vr) == 0
+        assert EIGS[path](given, wr, wi, vr) == 0
+        np.testing.assert_array_equal(given, m)  # the input is left alone
         w = wr + 1j * wi
         ref = np.linalg.eigvals(m)
         np.testing.assert_allclose(np.sort_complex(w), np.sort_complex(ref), rtol=1e-10, atol=1e-12)
@@ -103,7 +104,7 @@ def test_eig_paths_give_the_same_bits() -> None:
         outs = []
         for f in EIGS.values():
             wr, wi, vr = np.empty(n), np.empty(n), np.empty((n, n))
-            assert f(np.ascontiguousarray(m.T), wr, wi, vr) == 0
+            assert f(m, wr, wi, vr) == 0
             outs.append((wr, wi, vr))
         for x, y in zip(*outs):
             np.testing.assert_array_equal(x, y)
