@@ -221,8 +221,9 @@ def _eye(n: int) -> NDArray[np.float64]:
 _GEEV = _LAPACK().numba_ez_rgeev(numba.float64)
 """LAPACK's dgeev as numba binds it (scipy's LAPACK, workspace handled by numba's helper): the
 one eigenvalue routine of the compiled designs. Called directly, not through numba's
-``np.linalg.eig`` / ``eigvals`` / ``cond``: their complex overloads, finiteness checks and copies
-took about 3.5 s of a cold start's 8.6 s in the two design kernels (``benchmarks/cold_start.py``)."""
+``np.linalg.eig`` / ``eigvals`` / ``cond`` and a complex solve: with them the two design kernels
+compiled in 7.4–9.1 s, without them in 4.9–6.2 s (``benchmarks/cold_start.py --case self_tuning``,
+interleaved runs of both versions, 2026-12-24)."""
 _D = ord("d")
 _V = ord("V")
 _N = ord("N")
