@@ -18,8 +18,9 @@ Every figure is the wall time of the calls after the imports (``import_s`` is gi
 ``compiled`` lists the kernels numba compiled in that process with the seconds each took
 (numba's ``numba:compile`` events, nested compilations counted in their caller).
 
-Run ``python benchmarks/cold_start.py [--repeats R]``; ``benchmarks/perf_env.py`` imports ``run``
-for its cold-start rows.
+Run ``python benchmarks/cold_start.py [--repeats R]``; ``--case C [--llvm] [--tree S]`` for one
+case's figures, its LLVM time and its compilations as a tree (callees before, and indented
+under, their callers). ``benchmarks/perf_env.py`` imports ``run`` for its cold-start rows.
 """
 
 from __future__ import annotations
@@ -92,19 +93,24 @@ print(json.dumps(out))
 _RECORD = """
 _compiled = []
 _n_compiled = [0]
+_tree = []
 class _Rec(event.Listener):
     def __init__(self):
-        self.depth = 0
-        self.t = {}
+        self.stack = []
     def on_start(self, ev):
-        self.depth += 1
         _n_compiled[0] += 1
-        self.t[id(ev.data["dispatcher"]), str(ev.data["args"])] = time.perf_counter()
+        self.stack.append([time.perf_counter(), 0.0])
     def on_end(self, ev):
-        self.depth -= 1
-        key = id(ev.data["dispatcher"]), str(ev.data["args"])
-        if self.depth == 0:
-            _compiled.append((ev.data["dispatcher"].py_func.__qualname__, time.perf_counter() - self.t[key]))
+        t0, inner = self.stack.pop()
+        total = time.perf_counter() - t0
+        name = ev.data["dispatcher"].py_func.__qualname__
+        if self.stack:
+            self.stack[-1][1] += total
+        else:
+            _compiled.append((name, total))
+        # (depth, name, seconds with the nested compilations, seconds without), in the order
+        # the compilations ended: a callee is listed before its caller
+        _tree.append((len(self.stack), name, round(total, 3), round(total - inner, 3)))
 event.register("numba:compile", _Rec())
 """
 
@@ -127,7 +133,7 @@ _ffi._lib_fn_wrapper.__call__ = _ffi_timed
 def _script(case: str, record: bool, llvm: bool = False) -> str:
     epilogue = _EPILOGUE
     if record:
-        epilogue += "print(json.dumps({'compiled': _compiled, 'n_compiled': _n_compiled[0]}))\n"
+        epilogue += "print(json.dumps({'compiled': _compiled, 'n_compiled': _n_compiled[0], 'tree': _tree}))\n"
     if llvm:
         epilogue += ("print(json.dumps({'llvm_s': round(sum(_llvm.values()), 2), 'llvm_top': "
                      "{k: round(v, 2) for k, v in sorted(_llvm.items(), key=lambda kv: -kv[1])[:4]}}))\n")
@@ -138,7 +144,9 @@ def measure(case: str, cache_dir: str, record: bool = False, llvm: bool = False)
     """Run ``case`` in a fresh interpreter with ``NUMBA_CACHE_DIR=cache_dir``; its figures.
 
     ``record``: also the kernels compiled (``compiled``: the top-level ones with their seconds;
-    ``n_compiled``: every compilation, nested ones and numba's own library code included).
+    ``n_compiled``: every compilation, nested ones and numba's own library code included;
+    ``tree``: every compilation as (depth, name, seconds with its nested ones, seconds
+    without), callees before their callers).
     ``llvm``: also the seconds spent in LLVM (``llvm_s``, and ``llvm_top`` by LLVM entry point:
     code generation is ``LLVMPY_FinalizeObject``, optimization the pass managers), timed
     around every llvmlite call, which adds a little to the other figures."""
@@ -195,12 +203,22 @@ def main() -> None:
     parser.add_argument("--case", choices=tuple(TARGETS_S), default=None, help="only this case")
     parser.add_argument("--llvm", action="store_true",
                         help="with --case: also the time spent in LLVM, by entry point")
+    parser.add_argument("--tree", type=float, default=None, metavar="S",
+                        help="with --case: print every compilation that took at least S seconds "
+                             "with its nested ones, indented under its caller (total / self)")
     args = parser.parse_args()
     if str(ROOT) not in sys.path:
         sys.path.insert(0, str(ROOT))
     if args.case is not None:
         with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
-            print(json.dumps(measure(args.case, cache, record=True, llvm=args.llvm), indent=1))
+            fig = measure(args.case, cache, record=True, llvm=args.llvm)
+        if args.tree is None:
+            print(json.dumps(fig, indent=1))
+            return
+        print(f"{args.case}: {fig['call_s']:.2f} s of calls, {fig['n_compiled']} compilations")
+        for depth, name, total, own in fig["tree"]:
+            if total >= args.tree:
+                print(f"{'  ' * depth}{name}: {total:.2f} s ({own:.2f} s without its nested ones)")
         return
     from benchmarks.perf import markdown_table
 
