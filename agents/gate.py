@@ -81,26 +81,20 @@ def model_eigenvalues(sig: NDArray[np.float64], l1: float, g: float, out: NDArra
         sq = math.sqrt(dq)
         # numerically stable quadratic roots
         qq = -0.5 * (b + math.copysign(sq, b))
-        x1 = qq
-        x2 = c / qq if qq != 0.0 else 0.0
-        re = np.array([r, x1, x2])
-        im = np.zeros(3)
+        re0, re1, re2 = r, qq, (c / qq if qq != 0.0 else 0.0)
+        im0, im1, im2 = 0.0, 0.0, 0.0
     else:
         sq = math.sqrt(-dq)
-        re = np.array([r, -0.5 * b, -0.5 * b])
-        im = np.array([0.0, -0.5 * sq, 0.5 * sq])
-    # sort the three by (re, im): a 3-element insertion sort
-    order = np.array([0, 1, 2])
-    for i in range(1, 3):
-        j = i
-        while j > 0 and (re[order[j]] < re[order[j - 1]] or (re[order[j]] == re[order[j - 1]] and im[order[j]] < im[order[j - 1]])):
-            tmp = order[j]
-            order[j] = order[j - 1]
-            order[j - 1] = tmp
-            j -= 1
-    for k in range(3):
-        out[2 * k] = re[order[k]]
-        out[2 * k + 1] = im[order[k]]
+        re0, re1, re2 = r, -0.5 * b, -0.5 * b
+        im0, im1, im2 = 0.0, -0.5 * sq, 0.5 * sq
+    # sort the three by (re, im): three compare-exchanges
+    if re1 < re0 or (re1 == re0 and im1 < im0):
+        re0, re1, im0, im1 = re1, re0, im1, im0
+    if re2 < re1 or (re2 == re1 and im2 < im1):
+        re1, re2, im1, im2 = re2, re1, im2, im1
+        if re1 < re0 or (re1 == re0 and im1 < im0):
+            re0, re1, im0, im1 = re1, re0, im1, im0
+    out[0], out[1], out[2], out[3], out[4], out[5] = re0, im0, re1, im1, re2, im2
     return True
 
 
