@@ -335,7 +335,8 @@ def _stable_subspace_solution(
         return 1, c
     if not c < COND_MAX:
         return 2, c
-    # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ
+    # X = U2 U1⁻¹  ⇔  U1ᵀ Xᵀ = U2ᵀ, solved rather than multiplied by the inverse above (which
+    # is only for the condition number): elimination is the more accurate of the two
     regular, xt = _solve(u1t, u2t)
     if not regular:
         return 1, c
@@ -602,12 +603,7 @@ def expm_kernel(m: NDArray[np.float64], out: NDArray[np.float64]) -> None:
     s = 0 and 17 matrix products (4 × 4 or 6 × 6) suffice.
     """
     n = m.shape[0]
-    norm = 0.0
-    for j in range(n):
-        col = 0.0
-        for i in range(n):
-            col += abs(m[i, j])
-        norm = max(norm, col)
+    norm = _norm1(m)
     s = 0
     while norm > 0.5 and s < 60:
         norm *= 0.5

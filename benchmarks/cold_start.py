@@ -19,8 +19,8 @@ Every figure is the wall time of the calls after the imports (``import_s`` is gi
 (numba's ``numba:compile`` events, nested compilations counted in their caller).
 
 Run ``python benchmarks/cold_start.py [--repeats R]``; ``--case C [--llvm] [--tree S]`` for one
-case's figures, its LLVM time and its compilations as a tree (callees before, and indented
-under, their callers). ``benchmarks/perf_env.py`` imports ``run`` for its cold-start rows.
+case's figures, its LLVM time and its compilations as a tree (each callee indented under its
+caller). ``benchmarks/perf_env.py`` imports ``run`` for its cold-start rows.
 """
 
 from __future__ import annotations
@@ -91,7 +91,6 @@ print(json.dumps(out))
 """
 
 _RECORD = """
-_compiled = []
 _n_compiled = [0]
 _tree = []
 class _Rec(event.Listener):
@@ -99,18 +98,17 @@ class _Rec(event.Listener):
         self.stack = []
     def on_start(self, ev):
         _n_compiled[0] += 1
-        self.stack.append([time.perf_counter(), 0.0])
+        # (depth, name, seconds with the nested compilations, seconds without), in the order
+        # the compilations started: a caller is listed before its callees
+        self.stack.append([time.perf_counter(), 0.0, len(_tree)])
+        _tree.append(None)
     def on_end(self, ev):
-        t0, inner = self.stack.pop()
+        t0, inner, slot = self.stack.pop()
         total = time.perf_counter() - t0
-        name = ev.data["dispatcher"].py_func.__qualname__
         if self.stack:
             self.stack[-1][1] += total
-        else:
-            _compiled.append((name, total))
-        # (depth, name, seconds with the nested compilations, seconds without), in the order
-        # the compilations ended: a callee is listed before its caller
-        _tree.append((len(self.stack), name, round(total, 3), round(total - inner, 3)))
+        name = ev.data["dispatcher"].py_func.__qualname__
+        _tree[slot] = (len(self.stack), name, round(total, 3), round(total - inner, 3))
 event.register("numba:compile", _Rec())
 """
 
@@ -133,7 +131,7 @@ _ffi._lib_fn_wrapper.__call__ = _ffi_timed
 def _script(case: str, record: bool, llvm: bool = False) -> str:
     epilogue = _EPILOGUE
     if record:
-        epilogue += "print(json.dumps({'compiled': _compiled, 'n_compiled': _n_compiled[0], 'tree': _tree}))\n"
+        epilogue += "print(json.dumps({'n_compiled': _n_compiled[0], 'tree': _tree}))\n"
     if llvm:
         epilogue += ("print(json.dumps({'llvm_s': round(sum(_llvm.values()), 2), 'llvm_top': "
                      "{k: round(v, 2) for k, v in sorted(_llvm.items(), key=lambda kv: -kv[1])[:4]}}))\n")
@@ -146,7 +144,7 @@ def measure(case: str, cache_dir: str, record: bool = False, llvm: bool = False)
     ``record``: also the kernels compiled (``compiled``: the top-level ones with their seconds;
     ``n_compiled``: every compilation, nested ones and numba's own library code included;
     ``tree``: every compilation as (depth, name, seconds with its nested ones, seconds
-    without), callees before their callers).
+    without), each caller before its callees).
     ``llvm``: also the seconds spent in LLVM (``llvm_s``, and ``llvm_top`` by LLVM entry point:
     code generation is ``LLVMPY_FinalizeObject``, optimization the pass managers), timed
     around every llvmlite call, which adds a little to the other figures."""
@@ -164,6 +162,8 @@ def measure(case: str, cache_dir: str, record: bool = False, llvm: bool = False)
     for line in out.stdout.strip().splitlines():
         if line.startswith("{"):
             figures.update(json.loads(line))
+    if "tree" in figures:
+        figures["compiled"] = [(name, total) for depth, name, total, _ in figures["tree"] if depth == 0]
     return figures
 
 

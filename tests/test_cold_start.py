@@ -13,11 +13,12 @@ def test_cold_then_warm_single(tmp_path: Path) -> None:
     assert cold["call_s"] > 0 and cold["n_compiled"] >= 5
     assert {name for name, _ in cold["compiled"]} >= {"_entry_points.<locals>.sim_step"}
     assert cold["llvm_s"] > 0 and "LLVMPY_FinalizeObject" in cold["llvm_top"]
-    # the tree: every compilation once; the top-level ones (depth 0) are the "compiled" list,
-    # and a caller's time includes its callees'
+    # the tree: every compilation once, each caller before its callees (a depth grows by at
+    # most one from a row to the next), and a caller's time includes its callees'
     tree = cold["tree"]
-    assert len(tree) == cold["n_compiled"]
-    assert [(n, round(t, 3)) for d, n, t, _ in tree if d == 0] == [(n, round(t, 3)) for n, t in cold["compiled"]]
+    assert len(tree) == cold["n_compiled"] and tree[0][0] == 0
+    assert any(depth > 0 for depth, _, _, _ in tree)
+    assert all(b[0] <= a[0] + 1 for a, b in zip(tree, tree[1:]))
     assert all(0.0 <= own <= total for _, _, total, own in tree)
     warm = cold_start.measure("single", str(tmp_path), record=True)
     assert warm["n_compiled"] == 0, warm["compiled"]
