@@ -23,7 +23,6 @@ import math
 
 import numba
 import numpy as np
-import scipy.signal
 from numpy.typing import NDArray
 
 from rip_env.errors import InvalidOptionError
@@ -53,6 +52,8 @@ def discrete_filter(kind: int, tau: float, dt: float) -> tuple[NDArray[np.float6
     """
     _check_dt(dt)
     num, den = continuous_filter(kind, tau)
+    import scipy.signal  # here: it takes half a second to import, and only this reference needs it
+
     b, a = scipy.signal.bilinear(num, den, fs=1.0 / dt)
     b = np.concatenate((np.zeros(ORDER + 1 - b.size), b)) if b.size < ORDER + 1 else b
     return b / a[0], a / a[0]

@@ -20,7 +20,6 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from agents import filters, state_estimator
 from agents.base import AngleReader, PerEnvAgent, check_obs_mode
 from agents import filters, observer, state_estimator
 from agents.lqr import lqr, sampled_lqr
@@ -57,6 +56,18 @@ def design_gain(
     else:
         raise InvalidOptionError(f"design: expected 'continuous' or 'sampled', found {design!r}")
     return np.ascontiguousarray(f.reshape(-1))
+
+
+def nominal_designs(design: str, kalman: bool, dt: float) -> None:
+    """The gain (``design_gain`` with ``design``, ``dt`` [s]) and, with ``kalman``, the observer
+    (``design_observer`` at ``dt``) on the nominal plant (``rip_env.params.sigma(PlantParams(), 0)``), results
+    discarded: what an agent's ``rip_env.jitcache.CompileHelper`` runs so that the design
+    kernels compile, for the argument types the agent's own designs pass, in a second process."""
+    p = PlantParams()
+    sig = sigma_at(p, 0.0)
+    design_gain(sig, p.arm_length, p.gravity, design=design, dt=dt)
+    if kalman:
+        design_observer(sig, p.arm_length, p.gravity, dt)
 
 
 def _entry_points(stamp: str) -> Any:

@@ -296,7 +296,7 @@ def design_observer(
     p = np.zeros((4, 4))
     poles = np.zeros(4, dtype=np.complex128)
     v1, v2 = cfg.measurement_variances()
-    status, _ = _kalman_kernel(a, b, float(dt), cfg.input_noise, cfg.accel_noise, v1, v2, od, p, poles)
+    status, _ = _kalman_kernel(a, b, float(dt), float(cfg.input_noise), float(cfg.accel_noise), v1, v2, od, p, poles)
     raise_for_kalman_status(status)
     return ObserverDesign(
         ad=od[OD_AD:OD_BD].reshape(4, 4).copy(), bd=od[OD_BD:OD_M].reshape(4, 1).copy(),

@@ -125,13 +125,13 @@ from agents.excitation import multisine, supervised_amplitude
 from agents.filters import df2t_step, df2t_steady, packed_bank
 from agents.fixed_lqr import Q_PAPER, R_PAPER, design_gain
 from agents.gate import EigenvalueGate, gate_update
-from agents.lqr import _lqr_kernel
+from agents.lqr import _dare_eigen, _lqr_kernel
 from agents.observer import N_OD, N_OX, OX_ACTIVE, _kalman_kernel, design_observer, observer_predict, switched_step
 from agents.rls import RLS, rls_update
 from agents.self_tuning_config import SelfTuningConfig
 from agents.state_estimator import E_DEV2, E_INIT, StateEstimator, estimator_step, wrap
 from rip_env.errors import InvalidOptionError
-from rip_env.jitcache import source_stamp
+from rip_env.jitcache import CompileHelper, source_stamp
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams, sigma
 
@@ -703,12 +703,23 @@ class SelfTuningLQR(PerEnvAgent):
         # the two-stage candidate's statistics go into the same rows, after the credibility ones
         n_stat = N_STAT + (N_TS if cfg.candidate == "two-stage" else 0)
         self.stats = np.zeros((cfg.credibility.n_segments, n_stat))
-        self.nominal_gain = design_gain(self.sigma_nominal, self.l1, self.g, design=cfg.design, dt=self.control_dt)
-        self.gain = self.nominal_gain.copy()
+        self.gain = np.zeros(4)
         self._f = np.zeros((1, 4))
         self._x = np.zeros((4, 4))
         self._poles = np.zeros(4, dtype=np.complex128)
         self._init_observer()
+        # cold cache: the design kernels compile in a second process while this one compiles
+        # st_step (rip_env.jitcache.CompileHelper); nothing starts when they are cached
+        with CompileHelper(
+            (_lqr_kernel if cfg.design == "continuous" else _dare_eigen,)
+            + ((_kalman_kernel,) if cfg.estimator == "kalman" else ()),
+            "from agents.fixed_lqr import nominal_designs\n"
+            f"nominal_designs({cfg.design!r}, {cfg.estimator == 'kalman'!r}, {self.control_dt!r})",
+        ):
+            self._compile_step()
+        self.nominal_gain = design_gain(self.sigma_nominal, self.l1, self.g, design=cfg.design, dt=self.control_dt)
+        self.gain[:] = self.nominal_gain
+        self._design_nominal_observer()
         # the kernels that begin_balance calls from Python: compiled (or loaded) now, not at the
         # catch inside a running loop (tests/test_no_midrun_compile.py)
         wrap(0.0)
@@ -865,20 +876,30 @@ class SelfTuningLQR(PerEnvAgent):
         if self._pending_start:
             self._pending_start = False
             self._start_estimation("downward identification" if self._hanging else "start")
-        r = self.rls
-        g = self.gate
-        u = st_step(
-            sc, self.fb, self.io, self.estimator.fb, self.estimator.es, self.estimator.io,
-            self.estimator.xhat, self.gain, r.theta, r.p, r.free, self.phi, self.yv, r.scal,
-            r.work, r.err, g.buf, g.st, g.now, self.dline, self.stats, th1, th2,
-            self.od, self.ox, self._observer_band(),
-        )
+        u = st_step(*self._step_args(th1, th2))
         self._k += 1
         if self._k % 10 == 0:
             self._supervise(d)
         if self._k % self.config.history_every == 0:
             self._record(u, d)
         return u
+
+    def _step_args(self, th1: float, th2: float) -> tuple[Any, ...]:
+        """``st_step``'s arguments for the readings θ1, θ2 [rad]."""
+        r = self.rls
+        g = self.gate
+        est = self.estimator
+        return (
+            self.sc, self.fb, self.io, est.fb, est.es, est.io, est.xhat, self.gain, r.theta, r.p,
+            r.free, self.phi, self.yv, r.scal, r.work, r.err, g.buf, g.st, g.now, self.dline,
+            self.stats, th1, th2, self.od, self.ox, self._observer_band(),
+        )
+
+    def _compile_step(self) -> None:
+        """Compile (or load) ``st_step`` for this agent's argument types now, without running it
+        (numba's ``compile`` of the types ``numba.typeof`` gives, those a call dispatches on)."""
+        if hasattr(st_step, "compile"):  # not with NUMBA_DISABLE_JIT
+            st_step.compile(tuple(numba.typeof(a) for a in self._step_args(0.0, 0.0)))
 
     # ------------------------------------------------------------------ hand-over (pipeline API)
     def track(self, observation: NDArray[np.floating[Any]]) -> NDArray[np.float64]:
@@ -1307,7 +1328,7 @@ class SelfTuningLQR(PerEnvAgent):
 
     # ------------------------------------------------------------------ observer (feedback estimate)
     def _init_observer(self) -> None:
-        """The observer's arrays, and its design on ``sigma0`` (the nominal gain's model).
+        """The observer's arrays (``_design_nominal_observer`` fills in the design).
 
         ``od``/``ox``: design and state arrays (``agents.observer``); ``nominal_od`` the design
         every episode starts with. With ``estimator="filter"`` they stay unused.
@@ -1316,16 +1337,20 @@ class SelfTuningLQR(PerEnvAgent):
         self._kalman = cfg.estimator == "kalman"
         self._switch = float(cfg.observer.switch_angle)
         self._variances = cfg.observer.measurement_variances()
-        self.nominal_od = (
-            design_observer(self.sigma_nominal, self.l1, self.g, self.control_dt, cfg.observer).od
-            if self._kalman else np.zeros(N_OD)
-        )
-        self.od = self.nominal_od.copy()
+        self.nominal_od = np.zeros(N_OD)
+        self.od = np.zeros(N_OD)
         self.ox = np.zeros(N_OX)
         self._od_new = np.zeros(N_OD)
         self._op = np.zeros((4, 4))
         self._opoles = np.zeros(4, dtype=np.complex128)
         self._observer_on = self._kalman
+
+    def _design_nominal_observer(self) -> None:
+        """``nominal_od`` and ``od``: the observer's design on ``sigma0`` (the nominal gain's model)."""
+        if self._kalman:
+            cfg = self.config
+            self.nominal_od[:] = design_observer(self.sigma_nominal, self.l1, self.g, self.control_dt, cfg.observer).od
+            self.od[:] = self.nominal_od
 
     def _observer_band(self) -> float:
         """The kernel's ``switch`` [rad]: the observer's band, 0 (the G1 filters) in a window,
@@ -1343,7 +1368,7 @@ class SelfTuningLQR(PerEnvAgent):
         m[3:] = np.maximum(m[3:], 0.0)
         a, b = linear_matrices(m, self.l1, self.g)
         cfg = self.config.observer
-        status, _ = _kalman_kernel(a, b, self.control_dt, cfg.input_noise, cfg.accel_noise,
+        status, _ = _kalman_kernel(a, b, self.control_dt, float(cfg.input_noise), float(cfg.accel_noise),
                                    self._variances[0], self._variances[1], self._od_new, self._op, self._opoles)
         if status == 0:
             self.od[:] = self._od_new

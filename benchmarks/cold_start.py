@@ -14,11 +14,13 @@ earlier run). Rows:
 
 each once more with the cache the cold run filled (``warm``: the kernels load from disk).
 Every figure is the wall time of the calls after the imports (``import_s`` is given apart;
-``cpu_s`` is the same calls' CPU time, which a busy machine inflates less than the wall time), and
+``cpu_s`` is the same calls' CPU time, which a busy machine inflates less than the wall time;
+``helper_cpu_s`` that of the process's children: the self-tuning agent's compile helper,
+``rip_env.jitcache.CompileHelper``, which compiles its design kernels meanwhile), and
 ``compiled`` lists the kernels numba compiled in that process with the seconds each took
 (numba's ``numba:compile`` events, nested compilations counted in their caller).
 
-Run ``python benchmarks/cold_start.py [--repeats R]``; ``--case C [--llvm] [--tree S]`` for one
+Run ``python benchmarks/cold_start.py [--repeats R]``; ``--case C [--no-helper] [--llvm] [--tree S]`` for one
 case's figures, its LLVM time and its compilations as a tree (each callee indented under its
 caller). ``benchmarks/perf_env.py`` imports ``run`` for its cold-start rows.
 """
@@ -82,7 +84,9 @@ agent.predict(obs)
 _EPILOGUE = """
 t2 = time.perf_counter()
 c2 = time.process_time()
-out = {"import_s": t1 - t0, "call_s": t2 - t1, "call_cpu_s": c2 - c1}
+ch = os.times()
+out = {"import_s": t1 - t0, "call_s": t2 - t1, "call_cpu_s": c2 - c1,
+       "helper_cpu_s": ch.children_user + ch.children_system}
 if "t_env" in globals():
     out["env_s"] = t_env - t1
     out["call_s"] = t2 - t_env
@@ -138,7 +142,8 @@ def _script(case: str, record: bool, llvm: bool = False) -> str:
     return _PRELUDE + (_RECORD if record else "") + (_LLVM if llvm else "") + _CASES[case] + epilogue
 
 
-def measure(case: str, cache_dir: str, record: bool = False, llvm: bool = False) -> dict[str, Any]:
+def measure(case: str, cache_dir: str, record: bool = False, llvm: bool = False,
+            helper: bool = True) -> dict[str, Any]:
     """Run ``case`` in a fresh interpreter with ``NUMBA_CACHE_DIR=cache_dir``; its figures.
 
     ``record``: also the kernels compiled (``compiled``: the top-level ones with their seconds;
@@ -147,8 +152,14 @@ def measure(case: str, cache_dir: str, record: bool = False, llvm: bool = False)
     without), each caller before its callees).
     ``llvm``: also the seconds spent in LLVM (``llvm_s``, and ``llvm_top`` by LLVM entry point:
     code generation is ``LLVMPY_FinalizeObject``, optimization the pass managers), timed
-    around every llvmlite call, which adds a little to the other figures."""
+    around every llvmlite call, which adds a little to the other figures.
+    ``helper``: False runs the case with ``RIP_ENV_COMPILE_HELPER=0`` (everything compiles in the
+    one process; ``rip_env.jitcache.CompileHelper``); ``helper_cpu_s`` is the CPU time of the
+    case's child processes (its compile helper)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir, OPENBLAS_NUM_THREADS="1")
+    env.pop("RIP_ENV_COMPILE_HELPER", None)
+    if not helper:
+        env["RIP_ENV_COMPILE_HELPER"] = "0"
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env.pop("NUMBA_DISABLE_JIT", None)
     t0 = time.perf_counter()
@@ -184,12 +195,13 @@ def run(repeats: int = 1, quick: bool = False, record: bool = True) -> list[dict
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
         c = float(np.median([f["call_s"] for f in cold]))
         cpu = float(np.median([f["call_cpu_s"] for f in cold]))
+        helper_cpu = float(np.median([f["helper_cpu_s"] for f in cold]))
         w = float(np.median([f["call_s"] for f in warm]))
         top = sorted(compiled, key=lambda kv: -kv[1])[:6]
         rows.append({
             "name": f"cold start: {case} (empty numba cache, fresh process)",
             "value": c, "unit": "s", "target": f"<= {target:g}", "met": c <= target,
-            "cpu_s": round(cpu, 2), "warm_cache_s": round(w, 3),
+            "cpu_s": round(cpu, 2), "helper_cpu_s": round(helper_cpu, 2), "warm_cache_s": round(w, 3),
             "import_s": round(float(np.median([f["import_s"] for f in cold])), 2),
             "compiled": ", ".join(f"{n} {t:.1f}s" for n, t in top),
             "load_avg": round(load, 1),
@@ -201,6 +213,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=1, help="fresh processes per figure (median)")
     parser.add_argument("--case", choices=tuple(TARGETS_S), default=None, help="only this case")
+    parser.add_argument("--no-helper", action="store_true",
+                        help="with --case: RIP_ENV_COMPILE_HELPER=0 (no second compiling process)")
     parser.add_argument("--llvm", action="store_true",
                         help="with --case: also the time spent in LLVM, by entry point")
     parser.add_argument("--tree", type=float, default=None, metavar="S",
@@ -211,7 +225,7 @@ def main() -> None:
         sys.path.insert(0, str(ROOT))
     if args.case is not None:
         with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
-            fig = measure(args.case, cache, record=True, llvm=args.llvm)
+            fig = measure(args.case, cache, record=True, llvm=args.llvm, helper=not args.no_helper)
         if args.tree is None:
             print(json.dumps(fig, indent=1))
             return

@@ -25,12 +25,25 @@ seconds that follows is explained (Python prints it to stderr unless logging is 
 ``logging.getLogger("rip_env").setLevel(logging.ERROR)`` silences it). A warm cache loads
 without the notice. It comes from numba's ``"numba:compile"`` event, which numba fires only
 when a kernel is actually compiled.
+
+Both cores on a cold cache (``CompileHelper``): numba compiles one kernel at a time per process
+(it holds a global compiler lock), so an object that needs several large independent kernels
+can hand some of them to a second Python process, which compiles them into numba's disk cache
+while this process compiles the others; this process then loads them from the cache. The
+self-tuning agent hands it its two design kernels while it compiles its per-sample kernel
+(``agents.self_tuning``). Nothing starts when the kernels are already compiled or on disk,
+without JIT, on one CPU, or with ``RIP_ENV_COMPILE_HELPER=0``; if the helper fails, this
+process compiles them itself (the result is the same machine code either way).
 """
 
 from __future__ import annotations
 
 import hashlib
 import logging
+import os
+import subprocess
+import sys
+from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -109,3 +122,99 @@ def install_compile_notice() -> None:
 
 _listener: Any = None
 install_compile_notice()
+
+
+HELPER_ENV = "RIP_ENV_COMPILE_HELPER"
+"""Environment variable: ``0`` turns ``CompileHelper`` off (the helper process itself runs with it)."""
+HELPER_TIMEOUT = 300.0
+"""The longest ``CompileHelper.finish`` waits for its process [s] before it stops it."""
+
+
+def on_disk(kernel: Any) -> bool:
+    """Whether numba's disk cache holds a version of ``kernel`` compiled from its present code
+    and closure (for some argument types: any of them counts). Reads the cache's index through
+    numba's internal ``Cache`` API; if that fails, or the kernel is not disk-cached, True (the
+    caller then assumes there is nothing to gain from compiling it elsewhere)."""
+    try:
+        from numba.core.caching import NullCache
+
+        cache = kernel._cache
+        if isinstance(cache, NullCache):
+            return True
+        tail = cache._index_key(None, kernel.targetctx.codegen())[1:]
+        return any(key[1:] == tail for key in cache._cache_file._load_index())
+    except Exception:  # noqa: BLE001 - an optimization only: never let it fail the caller
+        return True
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+class CompileHelper:
+    """A second Python process that compiles ``kernels`` into numba's disk cache by running
+    ``code`` (statements that call them exactly as this process will), started only if one of
+    them is neither in memory nor on disk (module docstring). Call ``finish`` before this
+    process calls the kernels itself; ``started`` says whether a process runs. As a context
+    manager: ``finish`` on leaving the block, or, if it raises, the process is stopped::
+
+        with CompileHelper((kernel_a,), "from pkg import warm_a\nwarm_a()"):
+            kernel_b.compile(signature)  # meanwhile kernel_a compiles in the helper
+        kernel_a(...)                    # loads from numba's cache
+    """
+
+    def __init__(self, kernels: Sequence[Any], code: str) -> None:
+        self._proc: subprocess.Popen[bytes] | None = None
+        if os.environ.get(HELPER_ENV, "1") == "0" or _cpus() < 2:
+            return
+        if any(not hasattr(k, "_cache") for k in kernels):  # NUMBA_DISABLE_JIT: plain functions
+            return
+        if all(in_memory(k) or on_disk(k) for k in kernels):
+            return
+        env = dict(os.environ)
+        env[HELPER_ENV] = "0"
+        # the packages this process runs, ahead of the working directory (which might hold
+        # another "agents"): the helper must compile the same sources, or its cache entries miss
+        root = str(Path(__file__).resolve().parents[1])
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-c", f"import sys; sys.path.insert(0, {root!r})\n{code}"], env=env,
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            )
+        except OSError:
+            self._proc = None
+
+    @property
+    def started(self) -> bool:
+        return self._proc is not None
+
+    def __enter__(self) -> CompileHelper:
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        if exc_type is None:
+            self.finish()
+        else:
+            self.finish(timeout=0.0)
+
+    def finish(self, timeout: float = HELPER_TIMEOUT) -> int | None:
+        """Wait for the process (at most ``timeout`` [s], then stop it); its exit status, or
+        None if none was started or it had to be stopped. Idempotent."""
+        proc = self._proc
+        if proc is None:
+            return None
+        self._proc = None
+        try:
+            status: int | None = proc.wait(timeout=timeout) if timeout > 0 else proc.poll()
+            if status is None:
+                raise subprocess.TimeoutExpired(proc.args, timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            status = None
+        if status != 0:
+            logging.getLogger("rip_env").debug("CompileHelper: the helper process ended with %s", status)
+        return status
