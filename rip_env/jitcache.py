@@ -32,8 +32,11 @@ can hand some of them to a second Python process, which compiles them into numba
 while this process compiles the others; this process then loads them from the cache. The
 self-tuning agent hands it its two design kernels while it compiles its per-sample kernel
 (``agents.self_tuning``). Nothing starts when the kernels are already compiled or on disk,
-without JIT, on one CPU, or with ``RIP_ENV_COMPILE_HELPER=0``; if the helper fails, this
-process compiles them itself (the result is the same machine code either way).
+without JIT, on one CPU, in a frozen app, or with ``RIP_ENV_COMPILE_HELPER=0``; if the helper
+fails, this process compiles them itself (the result is the same machine code either way).
+It pays only for kernels that share little compiled code: the vector env's batch kernel calls
+the kernels the single envs compile at the reset, so a helper for it compiled those again and
+made the first vector step slower (a scratch experiment, two pairs; not kept).
 """
 
 from __future__ import annotations
@@ -170,6 +173,8 @@ class CompileHelper:
         self._proc: subprocess.Popen[bytes] | None = None
         if os.environ.get(HELPER_ENV, "1") == "0" or _cpus() < 2:
             return
+        if not sys.executable or getattr(sys, "frozen", False):  # no interpreter to start: an
+            return  # embedded or frozen app's executable would start the app itself
         if any(not hasattr(k, "_cache") for k in kernels):  # NUMBA_DISABLE_JIT: plain functions
             return
         if all(in_memory(k) or on_disk(k) for k in kernels):
