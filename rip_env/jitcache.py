@@ -127,6 +127,26 @@ _listener: Any = None
 install_compile_notice()
 
 
+def compile_log() -> list[str]:
+    """A list that, from this call on, receives the qualified name of every function numba
+    starts to compile in this process, nested ones included (numba's ``"numba:compile"``
+    event; a kernel loaded from the disk cache is not compiled): what tests check a cold
+    process against."""
+    from numba.core import event
+
+    names: list[str] = []
+
+    class _Log(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            names.append(ev.data["dispatcher"].py_func.__qualname__)
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    event.register("numba:compile", _Log())
+    return names
+
+
 HELPER_ENV = "RIP_ENV_COMPILE_HELPER"
 """Environment variable: ``0`` turns ``CompileHelper`` off (the helper process itself runs with it)."""
 HELPER_TIMEOUT = 300.0

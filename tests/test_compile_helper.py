@@ -17,10 +17,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 _COLD = """
 import json, sys, time
-from numba.core import event
 from agents.lqr import _lqr_kernel
 from agents.observer import _kalman_kernel
-from rip_env.jitcache import CompileHelper, on_disk
+from rip_env.jitcache import CompileHelper, compile_log, on_disk
 
 kernels = (_lqr_kernel, _kalman_kernel)
 out = {"on_disk_before": [on_disk(k) for k in kernels]}
@@ -41,13 +40,7 @@ if sys.argv[1] == "failures":
         out["raised"] = [started, h.started, round(time.perf_counter() - t, 1)]
     out["on_disk_after_failures"] = [on_disk(k) for k in kernels]
 
-compiled = []
-class Rec(event.Listener):
-    def on_start(self, ev):
-        compiled.append(ev.data["dispatcher"].py_func.__qualname__)
-    def on_end(self, ev):
-        pass
-event.register("numba:compile", Rec())
+compiled = compile_log()
 from agents.self_tuning import SelfTuningLQR
 agent = SelfTuningLQR()
 out["compiled_here"] = compiled

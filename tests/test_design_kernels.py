@@ -164,17 +164,11 @@ def test_eye() -> None:
 
 _COLD = """
 import json, numpy as np
-from numba.core import event
+from rip_env.jitcache import compile_log
 from agents.self_tuning import SelfTuningLQR
 from agents.lqr import _lqr_kernel
 from agents.observer import _kalman_kernel
-names = []
-class _Rec(event.Listener):
-    def on_start(self, ev):
-        names.append(ev.data["dispatcher"].py_func.__qualname__)
-    def on_end(self, ev):
-        pass
-event.register("numba:compile", _Rec())
+names = compile_log()
 agent = SelfTuningLQR()
 built = list(names)
 names.clear()
@@ -185,7 +179,8 @@ print(json.dumps({"built": built, "redesign": list(names), "done": done, "why": 
 
 
 def test_a_cold_agent_compiles_its_redesign_kernels_up_front_and_no_numba_linalg_solve(tmp_path: Path) -> None:
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT)}
+    # no compile helper: the design kernels must compile in this process for "built" to see them
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "PYTHONPATH": str(ROOT), "RIP_ENV_COMPILE_HELPER": "0"}
     env.pop("NUMBA_DISABLE_JIT", None)
     out = subprocess.run([sys.executable, "-c", _COLD], cwd=ROOT, env=env, capture_output=True, text=True,
                          timeout=600)
@@ -203,3 +198,4 @@ def test_a_cold_agent_compiles_its_redesign_kernels_up_front_and_no_numba_linalg
         "solve_impl", "dot_2", "ol_raise_with_shape_context", "eig_impl", "eigvals_impl", "cond_impl",
         "_compute_singular_values_impl"))]
     assert heavy == [], heavy
+    assert "_lqr_kernel" in fig["built"] and "_design_kernels.<locals>._kalman_kernel" in fig["built"]
