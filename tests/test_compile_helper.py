@@ -17,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 _COLD = """
 import json, sys, time
+import numpy as np
 from agents.lqr import _lqr_kernel
 from agents.observer import _kalman_kernel
 from rip_env.jitcache import CompileHelper, compile_log, on_disk
@@ -43,7 +44,9 @@ if sys.argv[1] == "failures":
 compiled = compile_log()
 from agents.self_tuning import SelfTuningLQR
 agent = SelfTuningLQR()
-out["compiled_here"] = compiled
+out["compiled_here"] = list(compiled)
+agent.predict(np.zeros(agent.obs_dim, dtype=np.float32))  # what an env's observation is
+out["compiled_at_predict"] = compiled[len(out["compiled_here"]):]
 out["on_disk_after"] = [on_disk(k) for k in kernels]
 out["again"] = CompileHelper(kernels, "raise SystemExit(3)").started
 out["gain"] = [float(x).hex() for x in agent.nominal_gain]
@@ -83,6 +86,8 @@ def test_the_helper_compiles_the_agents_design_kernels_for_the_agents_own_argume
     assert "_lqr_kernel" not in out["compiled_here"], out["compiled_here"]
     assert "_design_kernels.<locals>._kalman_kernel" not in out["compiled_here"], out["compiled_here"]
     assert "_entry_points.<locals>.st_step" in out["compiled_here"]
+    # compiled ahead for the types a predict passes: the first predict compiles nothing
+    assert out["compiled_at_predict"] == [], out["compiled_at_predict"]
     assert out["again"] is False  # on disk now: no second helper
     # the same designs, bit for bit, as an agent that compiled everything itself
     alone = _run(tmp_path / "alone", _COLD, "agent", helper=False)
