@@ -24,11 +24,12 @@ from agents.base import AngleReader, PerEnvAgent, check_obs_mode
 from agents import filters, observer, state_estimator
 from agents.lqr import lqr, sampled_lqr
 from agents.observer import (
-    N_OD, N_OX, ObserverConfig, check_estimator, design_observer, observer_predict, switched_step,
+    N_OD, N_OX, ObserverConfig, _kalman_kernel, check_estimator, design_observer, observer_predict,
+    switched_step,
 )
 from agents.state_estimator import StateEstimator, estimator_step
 from rip_env.errors import InvalidOptionError
-from rip_env.jitcache import source_stamp
+from rip_env.jitcache import CompileHelper, source_stamp
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams
 from rip_env.params import sigma as sigma_at
@@ -58,14 +59,16 @@ def design_gain(
     return np.ascontiguousarray(f.reshape(-1))
 
 
-def nominal_designs(design: str, kalman: bool, dt: float) -> None:
-    """The gain (``design_gain`` with ``design``, ``dt`` [s]) and, with ``kalman``, the observer
-    (``design_observer`` at ``dt``) on the nominal plant (``rip_env.params.sigma(PlantParams(), 0)``), results
-    discarded: what an agent's ``rip_env.jitcache.CompileHelper`` runs so that the design
-    kernels compile, for the argument types the agent's own designs pass, in a second process."""
+def nominal_designs(design: str | None, kalman: bool, dt: float) -> None:
+    """The gain (``design_gain`` with ``design``, ``dt`` [s]; none for None) and, with ``kalman``,
+    the observer (``design_observer`` at ``dt``) on the nominal plant
+    (``rip_env.params.sigma(PlantParams(), 0)``), results discarded: what an agent's
+    ``rip_env.jitcache.CompileHelper`` runs so that the design kernels compile, for the argument
+    types the agent's own designs pass, in a second process."""
     p = PlantParams()
     sig = sigma_at(p, 0.0)
-    design_gain(sig, p.arm_length, p.gravity, design=design, dt=dt)
+    if design is not None:
+        design_gain(sig, p.arm_length, p.gravity, design=design, dt=dt)
     if kalman:
         design_observer(sig, p.arm_length, p.gravity, dt)
 
@@ -177,37 +180,52 @@ class FixedLQR(AngleReader, PerEnvAgent):
                 raise InvalidOptionError(f"gain: expected 4 finite numbers, found {gain!r}")
             self.gain = f.copy()
         else:
-            self.gain = design_gain(self.sigma_design, self.l1, self.g, design=design, dt=self.control_dt)
+            self.gain = np.zeros(4)
         self.estimator = StateEstimator(tau_v, self.control_dt, 0.0)
         self.estimator_kind = check_estimator(estimator)
         if observer is not None and not isinstance(observer, ObserverConfig):
             raise InvalidOptionError(f"observer: expected an ObserverConfig, found {observer!r}")
         self.observer_config = observer if observer is not None else ObserverConfig()
         self._kalman = self.estimator_kind == "kalman"
-        self.observer = (
-            design_observer(self.sigma_design, self.l1, self.g, self.control_dt, self.observer_config)
-            if self._kalman else None
-        )
-        self.od = self.observer.od.copy() if self.observer is not None else np.zeros(N_OD)
+        self._kernel = kalman_feedback_step if self._kalman else feedback_step
+        self.od = np.zeros(N_OD)
         self.ox = np.zeros(N_OX)
         self._switch = float(self.observer_config.switch_angle)
         self._last = (0.0, 0.0)
         self._held = False
         self._peers = []
+        # cold cache: the observer's design kernel compiles in a second process while this one
+        # designs the gain and compiles the feedback kernel (rip_env.jitcache.CompileHelper)
+        with CompileHelper(
+            (_kalman_kernel,) if self._kalman else (),
+            f"from agents.fixed_lqr import nominal_designs\nnominal_designs(None, True, {self.control_dt!r})",
+        ):
+            if gain is None:
+                self.gain[:] = design_gain(self.sigma_design, self.l1, self.g, design=design, dt=self.control_dt)
+            if hasattr(self._kernel, "compile"):  # not with NUMBA_DISABLE_JIT
+                self._kernel.compile(tuple(numba.typeof(a) for a in self._feedback_args(0.0, 0.0)))
+        self.observer = (
+            design_observer(self.sigma_design, self.l1, self.g, self.control_dt, self.observer_config)
+            if self._kalman else None
+        )
+        if self.observer is not None:
+            self.od[:] = self.observer.od
 
     def _reset_one(self) -> None:
         self.estimator.reset()
         self.ox[:] = 0.0
         self._last = (0.0, 0.0)
 
-    def _feedback(self, th1: float, th2: float) -> float:
+    def _feedback_args(self, th1: float, th2: float) -> tuple[Any, ...]:
+        """The feedback kernel's (``self._kernel``) arguments for the readings θ1, θ2 [rad]."""
         est = self.estimator
         if self._kalman:
-            return kalman_feedback_step(
-                est.fb, est.es, est.io, est.xhat, self.gain, self.od, self.ox, th1, th2,
-                self._held, self._switch, self.i_max,
-            )
-        return feedback_step(est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
+            return (est.fb, est.es, est.io, est.xhat, self.gain, self.od, self.ox, th1, th2,
+                    self._held, self._switch, self.i_max)
+        return (est.fb, est.es, est.io, est.xhat, self.gain, th1, th2, 0.0, self.i_max)
+
+    def _feedback(self, th1: float, th2: float) -> float:
+        return self._kernel(*self._feedback_args(th1, th2))
 
     def _step_one(self, o: NDArray[np.float64]) -> float:
         th1, th2, _ = self._angles(o)

@@ -69,7 +69,7 @@ class OracleLQR(FixedLQR):
         if self._kalman:
             cfg = self.observer_config
             status, _ = _kalman_kernel(
-                a, b, self.control_dt, cfg.input_noise, cfg.accel_noise, self._v[0], self._v[1],
+                a, b, self.control_dt, float(cfg.input_noise), float(cfg.accel_noise), self._v[0], self._v[1],
                 self.od, self._p, self._opoles,
             )
             raise_for_kalman_status(status)

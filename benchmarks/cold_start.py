@@ -11,6 +11,8 @@ earlier run). Rows:
   signatures compile at import) + ``SelfTuningLQR()`` + one ``predict`` on the reset observation
   of a single env (``obs_mode="sensors"``, the agent's default; the env's own compilation is not
   counted);
+- ``fixed_lqr``: the same with ``FixedLQR`` (no target in issue 15; its observer design
+  compiles in a compile helper too);
 
 each once more with the cache the cold run filled (``warm``: the kernels load from disk).
 Every figure is the wall time of the calls after the imports (``import_s`` is given apart;
@@ -77,6 +79,17 @@ t_env = time.perf_counter()
 c_env = time.process_time()
 from agents.self_tuning import SelfTuningLQR
 agent = SelfTuningLQR()
+agent.predict(obs)
+""",
+    "fixed_lqr": """
+t1 = time.perf_counter()
+c1 = time.process_time()
+env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors")
+obs, _ = env.reset(seed=0)
+t_env = time.perf_counter()
+c_env = time.process_time()
+from agents.fixed_lqr import FixedLQR
+agent = FixedLQR()
 agent.predict(obs)
 """,
 }
@@ -183,7 +196,8 @@ def run(repeats: int = 1, quick: bool = False, record: bool = True) -> list[dict
     ``repeats`` fresh processes, each cold one with its own empty cache (``quick`` is
     accepted for ``perf.py`` and changes nothing: a cold start has one length)."""
     rows: list[dict[str, Any]] = []
-    for case, target in TARGETS_S.items():
+    for case in _CASES:
+        target = TARGETS_S.get(case)
         cold, warm = [], []
         compiled: list[tuple[str, float]] = []
         for r in range(repeats):
@@ -200,7 +214,8 @@ def run(repeats: int = 1, quick: bool = False, record: bool = True) -> list[dict
         top = sorted(compiled, key=lambda kv: -kv[1])[:6]
         rows.append({
             "name": f"cold start: {case} (empty numba cache, fresh process)",
-            "value": c, "unit": "s", "target": f"<= {target:g}", "met": c <= target,
+            "value": c, "unit": "s", "target": "" if target is None else f"<= {target:g}",
+            "met": None if target is None else c <= target,
             "cpu_s": round(cpu, 2), "helper_cpu_s": round(helper_cpu, 2), "warm_cache_s": round(w, 3),
             "import_s": round(float(np.median([f["import_s"] for f in cold])), 2),
             "compiled": ", ".join(f"{n} {t:.1f}s" for n, t in top),
@@ -212,7 +227,7 @@ def run(repeats: int = 1, quick: bool = False, record: bool = True) -> list[dict
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=1, help="fresh processes per figure (median)")
-    parser.add_argument("--case", choices=tuple(TARGETS_S), default=None, help="only this case")
+    parser.add_argument("--case", choices=tuple(_CASES), default=None, help="only this case")
     parser.add_argument("--no-helper", action="store_true",
                         help="with --case: RIP_ENV_COMPILE_HELPER=0 (no second compiling process)")
     parser.add_argument("--llvm", action="store_true",

@@ -31,7 +31,7 @@ Both cores on a cold cache (``CompileHelper``): numba compiles one kernel at a t
 can hand some of them to a second Python process, which compiles them into numba's disk cache
 while this process compiles the others; this process then loads them from the cache. The
 self-tuning agent hands it its two design kernels while it compiles its per-sample kernel
-(``agents.self_tuning``). Nothing starts when the kernels are already compiled or on disk,
+(``agents.self_tuning``); ``FixedLQR`` its observer design while it designs its gain. Nothing starts when the kernels are already compiled or on disk,
 without JIT, on one CPU, in a frozen app, or with ``RIP_ENV_COMPILE_HELPER=0``; if the helper
 fails, this process compiles them itself (the result is the same machine code either way).
 It pays only for kernels that share little compiled code: the vector env's batch kernel calls

@@ -1,5 +1,6 @@
 """``rip_env.jitcache.CompileHelper``: on a cold numba cache the self-tuning agent's design kernels
-compile in a second process while the agent compiles its per-sample kernel (issue 15, cold start).
+(``FixedLQR``'s observer design) compile in a second process while the agent compiles its
+per-sample kernel (and its gain design) (issue 15, cold start).
 
 Fresh interpreters with their own, initially empty NUMBA_CACHE_DIR (the test session's own
 kernels are in memory, so nothing would start in it).
@@ -94,6 +95,34 @@ def test_the_helper_compiles_the_agents_design_kernels_for_the_agents_own_argume
     assert "_lqr_kernel" in alone["compiled_here"]
     assert "_design_kernels.<locals>._kalman_kernel" in alone["compiled_here"]
     assert alone["gain"] == out["gain"] and alone["od"] == out["od"]
+
+
+_FIXED = """
+import json
+import numpy as np
+from rip_env.jitcache import compile_log
+compiled = compile_log()
+from agents.fixed_lqr import FixedLQR
+agent = FixedLQR()
+built = list(compiled)
+agent.predict(np.zeros(agent.obs_dim, dtype=np.float32))
+print(json.dumps({"built": built, "at_predict": compiled[len(built):],
+                  "gain": [float(x).hex() for x in agent.gain], "od": [float(x).hex() for x in agent.od]}))
+"""
+
+
+def test_fixed_lqr_hands_its_observer_design_to_the_helper(tmp_path: Path) -> None:
+    if (os.cpu_count() or 1) < 2:  # pragma: no cover - the helper stays off on one CPU
+        return
+    out = _run(tmp_path / "helper", _FIXED)
+    alone = _run(tmp_path / "alone", _FIXED, helper=False)
+    kalman = "_design_kernels.<locals>._kalman_kernel"
+    assert kalman not in out["built"] and kalman in alone["built"], (out["built"], alone["built"])
+    for fig in (out, alone):
+        assert "_lqr_kernel" in fig["built"]
+        assert "_entry_points.<locals>.kalman_feedback_step" in fig["built"]  # ahead of the first predict
+        assert fig["at_predict"] == [], fig["at_predict"]
+    assert out["gain"] == alone["gain"] and out["od"] == alone["od"]
 
 
 _STARTS = ("import json\nfrom agents.lqr import _lqr_kernel\nfrom rip_env.jitcache import CompileHelper\n"
