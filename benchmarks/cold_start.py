@@ -70,29 +70,22 @@ vec = gym.make_vec("RotaryPendulumExtensible-v0", num_envs=4, vectorization_mode
 vec.reset(seed=0)
 vec.step(np.zeros((4, 1), dtype=np.float32))
 """,
-    "self_tuning": """
-t1 = time.perf_counter()
-c1 = time.process_time()
-env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors")
-obs, _ = env.reset(seed=0)
-t_env = time.perf_counter()
-c_env = time.process_time()
-from agents.self_tuning import SelfTuningLQR
-agent = SelfTuningLQR()
-agent.predict(obs)
-""",
-    "fixed_lqr": """
-t1 = time.perf_counter()
-c1 = time.process_time()
-env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors")
-obs, _ = env.reset(seed=0)
-t_env = time.perf_counter()
-c_env = time.process_time()
-from agents.fixed_lqr import FixedLQR
-agent = FixedLQR()
-agent.predict(obs)
-""",
 }
+
+# The agent cases: first predict on the observation of a reset env whose compilation is not counted.
+_AGENT_CASE = """
+t1 = time.perf_counter()
+c1 = time.process_time()
+env = gym.make("RotaryPendulumExtensible-v0", obs_mode="sensors")
+obs, _ = env.reset(seed=0)
+t_env = time.perf_counter()
+c_env = time.process_time()
+from {module} import {agent}
+agent = {agent}()
+agent.predict(obs)
+"""
+_CASES["self_tuning"] = _AGENT_CASE.format(module="agents.self_tuning", agent="SelfTuningLQR")
+_CASES["fixed_lqr"] = _AGENT_CASE.format(module="agents.fixed_lqr", agent="FixedLQR")
 
 _EPILOGUE = """
 t2 = time.perf_counter()
