@@ -29,7 +29,7 @@ from agents.observer import (
 )
 from agents.state_estimator import StateEstimator, estimator_step
 from rip_env.errors import InvalidOptionError
-from rip_env.jitcache import CompileHelper, source_stamp
+from rip_env.jitcache import CompileHelper, compile_ahead, source_stamp
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams
 from rip_env.params import sigma as sigma_at
@@ -202,8 +202,7 @@ class FixedLQR(AngleReader, PerEnvAgent):
         ):
             if gain is None:
                 self.gain[:] = design_gain(self.sigma_design, self.l1, self.g, design=design, dt=self.control_dt)
-            if hasattr(self._kernel, "compile"):  # not with NUMBA_DISABLE_JIT
-                self._kernel.compile(tuple(numba.typeof(a) for a in self._feedback_args(0.0, 0.0)))
+            compile_ahead(self._kernel, self._feedback_args(0.0, 0.0))
         self.observer = (
             design_observer(self.sigma_design, self.l1, self.g, self.control_dt, self.observer_config)
             if self._kalman else None

@@ -131,7 +131,7 @@ from agents.rls import RLS, rls_update
 from agents.self_tuning_config import SelfTuningConfig
 from agents.state_estimator import E_DEV2, E_INIT, StateEstimator, estimator_step, wrap
 from rip_env.errors import InvalidOptionError
-from rip_env.jitcache import CompileHelper, source_stamp
+from rip_env.jitcache import CompileHelper, compile_ahead, source_stamp
 from rip_env.linear import linear_matrices
 from rip_env.params import PlantParams, sigma
 
@@ -716,7 +716,7 @@ class SelfTuningLQR(PerEnvAgent):
             "from agents.fixed_lqr import nominal_designs\n"
             f"nominal_designs({cfg.design!r}, {cfg.estimator == 'kalman'!r}, {self.control_dt!r})",
         ):
-            self._compile_step()
+            compile_ahead(st_step, self._step_args(0.0, 0.0))
         self.nominal_gain = design_gain(self.sigma_nominal, self.l1, self.g, design=cfg.design, dt=self.control_dt)
         self.gain[:] = self.nominal_gain
         self._design_nominal_observer()
@@ -894,12 +894,6 @@ class SelfTuningLQR(PerEnvAgent):
             r.free, self.phi, self.yv, r.scal, r.work, r.err, g.buf, g.st, g.now, self.dline,
             self.stats, th1, th2, self.od, self.ox, self._observer_band(),
         )
-
-    def _compile_step(self) -> None:
-        """Compile (or load) ``st_step`` for this agent's argument types now, without running it
-        (numba's ``compile`` of the types ``numba.typeof`` gives, those a call dispatches on)."""
-        if hasattr(st_step, "compile"):  # not with NUMBA_DISABLE_JIT
-            st_step.compile(tuple(numba.typeof(a) for a in self._step_args(0.0, 0.0)))
 
     # ------------------------------------------------------------------ hand-over (pipeline API)
     def track(self, observation: NDArray[np.floating[Any]]) -> NDArray[np.float64]:

@@ -17,7 +17,7 @@ earlier run). Rows:
 each once more with the cache the cold run filled (``warm``: the kernels load from disk).
 Every figure is the wall time of the calls after the imports (``import_s`` is given apart;
 ``cpu_s`` is the same calls' CPU time, which a busy machine inflates less than the wall time;
-``helper_cpu_s`` that of the process's children: the self-tuning agent's compile helper,
+``helper_cpu_s`` that of the process's children: an agent's compile helper,
 ``rip_env.jitcache.CompileHelper``, which compiles its design kernels meanwhile), and
 ``compiled`` lists the kernels numba compiled in that process with the seconds each took
 (numba's ``numba:compile`` events, nested compilations counted in their caller).

@@ -127,6 +127,17 @@ _listener: Any = None
 install_compile_notice()
 
 
+def compile_ahead(kernel: Any, args: tuple[Any, ...]) -> None:
+    """Compile (or load) ``kernel`` for the types of ``args`` now, without running it: numba's
+    ``compile`` of the ``numba.typeof`` of each argument, the types a call with ``args``
+    dispatches on, so that the first call compiles nothing. Nothing without JIT
+    (``NUMBA_DISABLE_JIT=1``: ``kernel`` is a plain function)."""
+    if hasattr(kernel, "compile"):
+        import numba
+
+        kernel.compile(tuple(numba.typeof(a) for a in args))
+
+
 def compile_log() -> list[str]:
     """A list that, from this call on, receives the qualified name of every function numba
     starts to compile in this process, nested ones included (numba's ``"numba:compile"``

@@ -72,7 +72,7 @@ def _run(cache: Path, script: str, *args: str, jit: bool = True, helper: bool = 
 
 
 def test_the_helper_compiles_the_agents_design_kernels_for_the_agents_own_argument_types(tmp_path: Path) -> None:
-    if (os.cpu_count() or 1) < 2:  # pragma: no cover - the helper stays off on one CPU
+    if len(os.sched_getaffinity(0)) < 2:  # pragma: no cover - the helper stays off on one CPU
         return
     out = _run(tmp_path / "helper", _COLD, "failures")
     assert out["on_disk_before"] == [False, False]
@@ -112,7 +112,7 @@ print(json.dumps({"built": built, "at_predict": compiled[len(built):],
 
 
 def test_fixed_lqr_hands_its_observer_design_to_the_helper(tmp_path: Path) -> None:
-    if (os.cpu_count() or 1) < 2:  # pragma: no cover - the helper stays off on one CPU
+    if len(os.sched_getaffinity(0)) < 2:  # pragma: no cover - the helper stays off on one CPU
         return
     out = _run(tmp_path / "helper", _FIXED)
     alone = _run(tmp_path / "alone", _FIXED, helper=False)
@@ -132,7 +132,7 @@ _STARTS = ("import json\nfrom agents.lqr import _lqr_kernel\nfrom rip_env.jitcac
 def test_no_helper_without_the_jit_or_when_turned_off(tmp_path: Path) -> None:
     assert _run(tmp_path / "nojit", _STARTS, jit=False) is False
     assert _run(tmp_path / "off", _STARTS, helper=False) is False
-    if (os.cpu_count() or 1) >= 2:
+    if len(os.sched_getaffinity(0)) >= 2:
         assert _run(tmp_path / "on", _STARTS) is True  # the same cold cache with both on
 
 
