@@ -159,7 +159,8 @@ def compile_log() -> list[str]:
 
 
 HELPER_ENV = "RIP_ENV_COMPILE_HELPER"
-"""Environment variable: ``0`` turns ``CompileHelper`` off (the helper process itself runs with it)."""
+"""Environment variable: ``0`` turns ``CompileHelper`` off (the helper process itself runs with
+it), ``1`` (or unset) on; any other value raises ``InvalidOptionError``."""
 HELPER_TIMEOUT = 300.0
 """The longest ``CompileHelper.finish`` waits for its process [s] before it stops it."""
 
@@ -202,7 +203,12 @@ class CompileHelper:
 
     def __init__(self, kernels: Sequence[Any], code: str) -> None:
         self._proc: subprocess.Popen[bytes] | None = None
-        if os.environ.get(HELPER_ENV, "1") == "0" or _cpus() < 2:
+        switch = os.environ.get(HELPER_ENV, "1")
+        if switch not in ("0", "1"):
+            from rip_env.errors import InvalidOptionError
+
+            raise InvalidOptionError(f"{HELPER_ENV}: expected '0' (off) or '1' (on, the default), found {switch!r}")
+        if switch == "0" or _cpus() < 2:
             return
         if not sys.executable or getattr(sys, "frozen", False):  # no interpreter to start: an
             return  # embedded or frozen app's executable would start the app itself

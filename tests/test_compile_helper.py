@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 _COLD = """
@@ -143,3 +145,16 @@ def test_the_agent_builds_and_runs_without_the_jit(tmp_path: Path) -> None:
               "print(json.dumps([float(u[0]), [float(x) for x in a.nominal_gain]]))\n")
     u, gain = _run(tmp_path, script, jit=False)
     assert u == 0.0 and len(gain) == 4 and all(g != 0.0 for g in gain)
+
+
+def test_a_bad_switch_value_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    from rip_env.errors import InvalidOptionError
+    from rip_env.jitcache import HELPER_ENV, CompileHelper
+
+    for bad in ("false", "off", "", " 0", "2"):
+        monkeypatch.setenv(HELPER_ENV, bad)
+        with pytest.raises(InvalidOptionError, match=f"{HELPER_ENV}: expected '0' .* found {bad!r}"):
+            CompileHelper((), "raise SystemExit(3)")
+    for good in ("0", "1"):
+        monkeypatch.setenv(HELPER_ENV, good)
+        assert CompileHelper((), "raise SystemExit(3)").started is False  # nothing to compile
